@@ -1,0 +1,12 @@
+"""Registry of the CLI subcommands that live beside their own modules."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Callable
+
+REGISTRARS: list[Callable[[argparse._SubParsersAction], None]] = []
+
+from forceskills.analysis.admittance_tuning import register as _register_tune_admittance  # noqa: E402
+
+REGISTRARS.append(_register_tune_admittance)
