@@ -1,0 +1,178 @@
+"""What a skill asks of the controller, per task variable (Remark 5).
+
+Each component of a task vector (``x``, ``y``, ``z``, ``phi``, ``theta``,
+``psi``) gets an :class:`AxisCommand`: a base mode, P (track a position
+target) or V (track a velocity target), optionally with admittance A
+(13-15, 33d-e) and/or a robust force bound F (16-32, 37). Modes mix freely
+in one QP (hybrid force/position control) and may change between cycles.
+
+Sign conventions (``docs/conventions.md``):
+
+* the wrench µ is the force/torque the environment applies *to the robot*,
+  expressed in the task frame, ordered like the task vector and conjugate to
+  it (τ_ext = Jᵀ µ);
+* along a force-bounded component the contact force is positive when
+  pressing: ``F = −direction · µ_c``, where ``direction`` (±1) is the sign of
+  the motion that presses, so that F grows with the approach velocity as in
+  (37).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from enum import Enum
+
+from forceskills.errors import ConfigError
+
+
+class Mode(str, Enum):
+    """Base control mode of a task component."""
+
+    P = "P"  # track a position target (Ruckig, position interface)
+    V = "V"  # track a velocity target (Ruckig, velocity interface)
+
+
+@dataclass(frozen=True)
+class Admittance:
+    """Mass-damper filter µ = M Δẍ + D Δẋ (13) on one component (SI units;
+    kg and N·s/m for linear components, kg·m²/rad and N·m·s/rad for angles)."""
+
+    mass: float
+    damping: float
+
+    def __post_init__(self) -> None:
+        if not (self.mass > 0 and math.isfinite(self.mass)):
+            raise ConfigError(f"admittance mass must be positive, got {self.mass}")
+        if not (self.damping > 0 and math.isfinite(self.damping)):
+            raise ConfigError(f"admittance damping must be positive, got {self.damping}")
+
+
+@dataclass(frozen=True)
+class ForceBound:
+    """Robust bound F_min ≤ F ≤ F_max on the contact force along one component (29).
+
+    ``k_min``/``k_max``: environment stiffness interval (17); ``noise``:
+    half-width of the measurement-noise box Δ^F on F (18); ``model_error``:
+    half-widths of the model-error box v^F on (F, Ḟ) (19); ``gamma``: the
+    braking acceleration γx > 0 of (32) along the component; ``soft``: the
+    slack weight ρ of (38-39), ``None`` for a hard constraint.
+    ``f_min`` is enforced only once the force has reached it (before contact
+    the lower bound would demand an impact).
+    """
+
+    f_min: float
+    f_max: float
+    k_min: float
+    k_max: float
+    direction: int = 1
+    gamma: float = 0.05
+    noise: float = 0.0
+    model_error: tuple[float, float] = (0.0, 0.0)
+    soft: float | None = None
+
+    def __post_init__(self) -> None:
+        if not (0.0 <= self.f_min < self.f_max):
+            raise ConfigError(f"force bound needs 0 <= f_min < f_max, got [{self.f_min}, {self.f_max}]")
+        if not (0.0 < self.k_min <= self.k_max):
+            raise ConfigError(f"force bound needs 0 < k_min <= k_max, got [{self.k_min}, {self.k_max}]")
+        if self.direction not in (1, -1):
+            raise ConfigError(f"force bound direction must be +1 or -1, got {self.direction}")
+        if not self.gamma > 0:
+            raise ConfigError(f"force bound gamma must be positive, got {self.gamma}")
+        if self.noise < 0 or min(self.model_error) < 0:
+            raise ConfigError("force bound noise and model-error half-widths must be >= 0")
+        if 2 * (self.noise + self.model_error[0]) >= self.f_max - self.f_min:
+            raise ConfigError(
+                f"force band [{self.f_min}, {self.f_max}] N is narrower than the uncertainty "
+                f"2*(noise + model error) = {2 * (self.noise + self.model_error[0]):.3g} N"
+            )
+        if self.soft is not None and not self.soft > 0:
+            raise ConfigError(f"slack weight rho must be positive, got {self.soft}")
+
+
+@dataclass(frozen=True)
+class Weights:
+    """Per-component weights of the tracking cost L (8): diagonal entries of
+    Q_p, Q_v, Q_p,v and entries of g_p, g_v."""
+
+    qp: float = 1.0
+    qv: float = 0.1
+    qpv: float = 0.0
+    gp: float = 0.0
+    gv: float = 0.0
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Trajectory-generation bounds of one component (Ruckig): velocity,
+    acceleration, jerk (m/s, m/s², m/s³ or rad/s, rad/s², rad/s³)."""
+
+    v_max: float = 0.25
+    a_max: float = 1.0
+    j_max: float = 20.0
+
+    def __post_init__(self) -> None:
+        for k in ("v_max", "a_max", "j_max"):
+            val = getattr(self, k)
+            if not (val > 0 and math.isfinite(val)):
+                raise ConfigError(f"trajectory limit {k} must be positive, got {val}")
+
+
+DEFAULT_LINEAR_LIMITS = Limits(0.25, 1.0, 20.0)
+DEFAULT_ANGULAR_LIMITS = Limits(1.0, 4.0, 80.0)
+
+
+@dataclass(frozen=True)
+class AxisCommand:
+    """The request for one task component during one skill.
+
+    ``target``: position (P) or velocity (V); ``None`` in P mode holds the
+    position the component had when the command was first applied.
+    """
+
+    mode: Mode = Mode.P
+    target: float | None = None
+    admittance: Admittance | None = None
+    force_bound: ForceBound | None = None
+    limits: Limits | None = None
+    weights: Weights = field(default_factory=Weights)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.mode, Mode):
+            object.__setattr__(self, "mode", Mode(self.mode))
+        if self.mode is Mode.V and self.target is None:
+            object.__setattr__(self, "target", 0.0)
+        if self.target is not None and not math.isfinite(self.target):
+            raise ConfigError(f"axis target must be finite, got {self.target}")
+
+    def with_target(self, target: float | None) -> "AxisCommand":
+        return replace(self, target=target)
+
+    @property
+    def label(self) -> str:
+        """Mode letters as in the paper's tables: P, V, A, F combined (e.g. 'VF', 'PA')."""
+        s = self.mode.value
+        if self.admittance is not None:
+            s += "A"
+        if self.force_bound is not None:
+            s += "F"
+        return s
+
+
+def hold() -> AxisCommand:
+    """P mode holding the current position."""
+    return AxisCommand(Mode.P, None)
+
+
+def velocity(v: float, **kw: object) -> AxisCommand:
+    return AxisCommand(Mode.V, v, **kw)  # type: ignore[arg-type]
+
+
+def position(x: float, **kw: object) -> AxisCommand:
+    return AxisCommand(Mode.P, x, **kw)  # type: ignore[arg-type]
+
+
+def compliant(mass: float, damping: float, **kw: object) -> AxisCommand:
+    """A: pure admittance on a zero velocity target (as in Appendix A)."""
+    return AxisCommand(Mode.V, 0.0, admittance=Admittance(mass, damping), **kw)  # type: ignore[arg-type]

@@ -1,0 +1,387 @@
+"""The reactive force controller: Algorithm 2 (and Algorithm 1 when no axis is compliant or bounded).
+
+One call of :meth:`ReactiveForceController.step` per control cycle turns the
+measured joint state (q_k, q̇_k), the estimated wrench µ_k and the current
+per-component commands into the next joint position and velocity
+references (q_{k+1}, q̇_{k+1}):
+
+1. task state x, J, J̇q̇ of every task (3), one forward-kinematics pass;
+2. trajectory generation per component, re-seeded from the state of motion (3.1);
+3. admittance-modified references on compliant components (13), (33d-e);
+4. joint bounds by invariance control (5)-(7);
+5. robust force-bound rows (28)-(32), (37), hard or soft (38)-(39);
+6. stage-1 QP on the tracking cost (8), (33a); stage-2 QP in its null space (11)-(12), (40)-(41);
+7. the double integrator (34) and the admittance update (35).
+
+The step never raises on expected conditions. A failed solve, a Ruckig
+error or an Euler singularity flags the cycle and commands the documented
+safe fallback: every joint decelerates toward zero velocity as fast as its
+bounds allow (joint limits still hold). On a stage-1 failure the
+constraint group that made the problem infeasible is named.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from forceskills.control.admittance import AdmittanceFilter
+from forceskills.control.commands import (
+    DEFAULT_ANGULAR_LIMITS,
+    DEFAULT_LINEAR_LIMITS,
+    AxisCommand,
+    Mode,
+)
+from forceskills.control.cost import tracking_cost
+from forceskills.control.force_bounds import robust_acceleration_bounds
+from forceskills.control.joint_limits import braking_command, joint_acceleration_bounds
+from forceskills.control.prediction import task_prediction_offsets
+from forceskills.control.qp import TwoStageQP
+from forceskills.control.trajectory import TrajectoryGenerator
+from forceskills.errors import ConfigError
+from forceskills.robots.model import RobotModel
+from forceskills.tasks.pose import ANGULAR, PoseTask
+
+#: stage-2 objectives of Remark 4
+STAGE2_OBJECTIVES = ("min_velocity", "evasive", "none")
+
+
+@dataclass
+class StepResult:
+    """Output of one cycle (arrays reused from cycle to cycle: copy to keep)."""
+
+    q_next: np.ndarray
+    v_next: np.ndarray
+    u: np.ndarray
+    ok: bool = True
+    #: why the cycle fell back to braking ('' when ok)
+    reason: str = ""
+    #: the constraint group that made stage 1 infeasible ('' when feasible)
+    infeasible_group: str = ""
+    stage2_ok: bool = True
+    qp_iterations: int = 0
+    x: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    xdot: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    x_ref: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    v_ref: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: slack values of soft force rows (0 for hard rows)
+    slack_max: float = 0.0
+
+
+class ReactiveForceController:
+    """Algorithm 2 over a stack of task variables on one robot.
+
+    ``tasks`` are evaluated in one forward-kinematics pass and stacked in one
+    stage-1 cost; each task component is an *axis* named ``"<task>.<comp>"``
+    and gets an :class:`AxisCommand` (default: hold position).
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        tasks: Sequence[PoseTask],
+        ts: float = 0.004,
+        stage2: str = "min_velocity",
+        regularization: float = 1e-6,
+    ) -> None:
+        if not ts > 0:
+            raise ConfigError(f"sampling time must be positive, got {ts}")
+        if stage2 not in STAGE2_OBJECTIVES:
+            raise ConfigError(f"stage2 must be one of {STAGE2_OBJECTIVES}, got '{stage2}'")
+        if not tasks:
+            raise ConfigError("the controller needs at least one task")
+        names = [t.name for t in tasks]
+        if len(set(names)) != len(names):
+            raise ConfigError(f"task names must be unique, got {names}")
+        self.robot = robot
+        self.tasks = list(tasks)
+        self.ts = float(ts)
+        self.stage2 = stage2
+        self.regularization = regularization
+        n = robot.nq
+        self.n = n
+        self.axis_names: list[str] = []
+        self._axis_angular: list[bool] = []
+        self._task_rows: list[slice] = []
+        r = 0
+        for t in self.tasks:
+            self._task_rows.append(slice(r, r + t.dim))
+            for c in t.components:
+                self.axis_names.append(f"{t.name}.{c}")
+                self._axis_angular.append(c in ANGULAR)
+            r += t.dim
+        m = r
+        self.m = m
+        self._angular = np.array(self._axis_angular)
+        self._axis_index = {a: i for i, a in enumerate(self.axis_names)}
+        # per-axis command state
+        self.commands: list[AxisCommand] = [AxisCommand(Mode.P, None) for _ in range(m)]
+        self._applied: list[AxisCommand | None] = [None] * m
+        self._target = np.zeros(m)
+        self._velocity_mode = np.zeros(m, dtype=bool)
+        self._vlim = np.zeros(m)
+        self._alim = np.zeros(m)
+        self._jlim = np.zeros(m)
+        self._qp_w = np.zeros(m)
+        self._qv_w = np.zeros(m)
+        self._qpv_w = np.zeros(m)
+        self._gp_w = np.zeros(m)
+        self._gv_w = np.zeros(m)
+        self._fmin_active = np.zeros(m, dtype=bool)
+        self._force_axes: list[int] = []
+        # components
+        self.generator = TrajectoryGenerator(m, self.ts)
+        self.admittance = AdmittanceFilter(m)
+        self.qp = TwoStageQP(n)
+        # workspace
+        self.J = np.zeros((m, n))
+        self.x = np.zeros(m)
+        self.xdot = np.zeros(m)
+        self.dJdq = np.zeros(m)
+        self._a_p = np.zeros(m)
+        self._a_v = np.zeros(m)
+        self._x_ref = np.zeros(m)
+        self._v_ref = np.zeros(m)
+        self._c_p = np.zeros(m)
+        self._c_v = np.zeros(m)
+        self._H = np.zeros((n, n))
+        self._f = np.zeros(n)
+        self._lo = np.zeros(n)
+        self._hi = np.zeros(n)
+        self._eye = np.eye(n)
+        self._a_task = np.zeros(m)  # achieved task acceleration of the last cycle
+        self._seed_v = np.zeros(m)
+        self._seed_a = np.zeros(m)
+        self.contact_force = np.full(m, np.nan)
+        self.cycles = 0
+        self.failures = 0
+        self.result = StepResult(q_next=np.zeros(n), v_next=np.zeros(n), u=np.zeros(n),
+                                 x=self.x, xdot=self.xdot, x_ref=self._x_ref, v_ref=self._v_ref)
+        for i in range(m):
+            self._apply_settings(i, self.commands[i])
+
+    # ---------------------------------------------------------------- commands
+    def axis(self, name: str) -> int:
+        """Index of an axis by name (``"task.comp"``); a ConfigError lists the valid names."""
+        try:
+            return self._axis_index[name]
+        except KeyError:
+            raise ConfigError(f"unknown axis '{name}'; axes: {', '.join(self.axis_names)}") from None
+
+    def set_command(self, axis: str | int, command: AxisCommand) -> None:
+        """Command one axis from the next cycle on (mode changes are smooth)."""
+        i = self.axis(axis) if isinstance(axis, str) else int(axis)
+        self.commands[i] = command
+
+    def set_commands(self, commands: Mapping[str, AxisCommand]) -> None:
+        for k, c in commands.items():
+            self.set_command(k, c)
+
+    def _apply_settings(self, i: int, cmd: AxisCommand) -> None:
+        lim = cmd.limits or (DEFAULT_ANGULAR_LIMITS if self._axis_angular[i] else DEFAULT_LINEAR_LIMITS)
+        self._vlim[i], self._alim[i], self._jlim[i] = lim.v_max, lim.a_max, lim.j_max
+        w = cmd.weights
+        self._qp_w[i], self._qv_w[i], self._qpv_w[i], self._gp_w[i], self._gv_w[i] = (
+            w.qp, w.qv, w.qpv, w.gp, w.gv)
+        self._velocity_mode[i] = cmd.mode is Mode.V
+        if cmd.admittance is not None:
+            self.admittance.configure(i, cmd.admittance.mass, cmd.admittance.damping)
+        else:
+            self.admittance.configure(i, None, None)
+        self._fmin_active[i] = False
+        self._force_axes = [k for k in range(self.m) if self.commands[k].force_bound is not None]
+
+    def _refresh_commands(self) -> None:
+        """Apply commands that changed since the last cycle; capture hold targets."""
+        for i in range(self.m):
+            cmd = self.commands[i]
+            if cmd is not self._applied[i]:
+                self._applied[i] = cmd
+                self._apply_settings(i, cmd)
+                if cmd.mode is Mode.P and cmd.target is None:
+                    self._target[i] = self.x[i]
+                else:
+                    self._target[i] = float(cmd.target)  # type: ignore[arg-type]
+
+    # -------------------------------------------------------------------- cycle
+    def reset(self) -> None:
+        """Forget the filter, the warm start and the last acceleration."""
+        self.admittance = AdmittanceFilter(self.m)
+        self._applied = [None] * self.m
+        self._a_task[:] = 0.0
+        self.qp.reset()
+
+    def evaluate_tasks(self, q: np.ndarray, v: np.ndarray) -> bool:
+        """Fill x, ẋ, J, J̇q̇ for the stacked tasks; False on an Euler singularity."""
+        self.robot.update_kinematics(q, v)
+        singular = False
+        for t, rows in zip(self.tasks, self._task_rows):
+            st = t.evaluate(q, v, update=False)
+            self.x[rows] = st.x
+            self.xdot[rows] = st.xdot
+            self.dJdq[rows] = st.dJdq
+            self.J[rows] = 0.0
+            self.J[rows, st.columns] = st.J
+            singular |= st.singular
+        return not singular
+
+    def step(self, q: np.ndarray, v: np.ndarray, wrench: np.ndarray | None = None,
+             evasive_velocity: np.ndarray | None = None) -> StepResult:
+        """One cycle of Algorithm 2. ``wrench`` is µ_k per axis (NaN or None
+        where unknown: treated as zero force); ``evasive_velocity`` is q̇⁰ of (41)."""
+        ts = self.ts
+        res = self.result
+        res.ok, res.reason, res.infeasible_group, res.stage2_ok, res.slack_max = True, "", "", True, 0.0
+        self.cycles += 1
+        mu = np.zeros(self.m) if wrench is None else np.nan_to_num(np.asarray(wrench, dtype=float))
+        # joint bounds (5)-(7): always available, also for the fallback
+        joint_acceleration_bounds(q, v, self.robot.q_min, self.robot.q_max, self.robot.v_max,
+                                  self.robot.a_max, ts, self._lo, self._hi)
+        if not self.evaluate_tasks(q, v):
+            return self._fallback(q, v, "euler_singularity")
+        self._refresh_commands()
+        # 2. trajectory generation, re-seeded from the state of motion
+        adm = self.admittance
+        np.subtract(self.xdot, np.where(adm.active, adm.dxdot, 0.0), out=self._seed_v)
+        # acceleration: the generator's own (measured accelerations are not
+        # available, and re-seeding it from the achieved one feeds the QP's
+        # intra-cycle approximation back into the plan: a limit cycle)
+        self._seed_a[:] = self.generator.a_next
+        tgt = self._target.copy()
+        ang = self._angular & ~self._velocity_mode
+        if ang.any():  # unwrap angular position targets to the nearest turn
+            d = tgt[ang] - self.x[ang]
+            tgt[ang] = self.x[ang] + np.arctan2(np.sin(d), np.cos(d))
+        gen = self.generator
+        if not gen.step(self.x, self._seed_v, self._seed_a, self._velocity_mode, tgt,
+                        self._vlim, self._alim, self._jlim):
+            res.reason = "trajectory_generation"
+        # 3. admittance (13), (33d-e)
+        adm.modified_references(gen.x_next, gen.v_next, mu, ts, self._x_ref, self._v_ref)
+        # 6a. tracking cost (8)
+        task_prediction_offsets(self.x, self.xdot, self.dJdq, ts, self._a_p, self._a_v)
+        np.subtract(self._a_p, self._x_ref, out=self._c_p)
+        if self._angular.any():
+            cp = self._c_p[self._angular]
+            self._c_p[self._angular] = np.arctan2(np.sin(cp), np.cos(cp))
+        np.subtract(self._a_v, self._v_ref, out=self._c_v)
+        tracking_cost(self.J, self._c_p, self._c_v, self._qp_w, self._qv_w, self._qpv_w, self._gp_w,
+                      self._gv_w, ts, self._H, self._f)
+        H = self._H
+        reg = self.regularization * max(1.0, float(np.max(np.diag(H))))
+        H.flat[:: self.n + 1] += reg
+        # 5. force rows (37)-(38)
+        G, h, soft, rho, labels = self._force_rows(mu)
+        key = hash(tuple(labels)) & 0xFFFF
+        u0, eps, r1 = self.qp.stage1(H, self._f, self._lo, self._hi, G, h, soft, rho, key)
+        res.qp_iterations = r1.iterations
+        if not r1.ok:
+            group = self._diagnose(G, h, soft, labels)
+            res.infeasible_group = group
+            return self._fallback(q, v, f"stage1_{'infeasible' if r1.exitflag == -1 else 'failed'}"
+                                  f"(exitflag {r1.exitflag})")
+        if eps.size:
+            res.slack_max = float(eps.max())
+        u = u0
+        # 6b. stage 2 in the null space of stage 1 (11)-(12), (40)-(41)
+        if self.stage2 != "none":
+            gu = v / ts
+            if self.stage2 == "evasive" and evasive_velocity is not None:
+                gu = (v - evasive_velocity) / ts
+            h_eff = h.copy()
+            if eps.size:
+                h_eff[soft] += eps
+            Ju0 = self.J @ u0
+            u2, r2 = self.qp.stage2(self._eye, gu, self.J, Ju0, self._lo, self._hi, G, h_eff, key)
+            if r2.ok:
+                u = u2
+                res.qp_iterations += r2.iterations
+            else:
+                res.stage2_ok = False
+        return self._finish(q, v, u, gen)
+
+    # ----------------------------------------------------------------- helpers
+    def _force_rows(self, mu: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[str]]:
+        rows_G, rows_h, soft, rho, labels = [], [], [], [], []
+        self.contact_force[:] = np.nan
+        for i in self._force_axes:
+            fb = self.commands[i].force_bound
+            assert fb is not None
+            s = fb.direction
+            F = -s * mu[i]
+            self.contact_force[i] = F
+            if F >= fb.f_min:
+                self._fmin_active[i] = True
+            xi_dot = s * self.xdot[i]
+            a_lo, a_hi = robust_acceleration_bounds(F, xi_dot, self.ts, fb, bool(self._fmin_active[i]))
+            Ji = self.J[i]
+            # upper bound: s (J̇q̇ + J u) ≤ a_hi      (33g), (37)
+            rows_G.append(s * Ji)
+            rows_h.append(a_hi - s * self.dJdq[i])
+            soft.append(fb.soft is not None)
+            rho.append(fb.soft or 0.0)
+            labels.append(f"force_max[{self.axis_names[i]}]")
+            if math.isfinite(a_lo):
+                # lower bound: −s (J̇q̇ + J u) ≤ −a_lo   (33h), (37)
+                rows_G.append(-s * Ji)
+                rows_h.append(-a_lo + s * self.dJdq[i])
+                soft.append(fb.soft is not None)
+                rho.append(fb.soft or 0.0)
+                labels.append(f"force_min[{self.axis_names[i]}]")
+        if not rows_G:
+            return (np.zeros((0, self.n)), np.zeros(0), np.zeros(0, dtype=bool), np.zeros(0), labels)
+        return (np.array(rows_G), np.array(rows_h), np.array(soft, dtype=bool), np.array(rho), labels)
+
+    def _diagnose(self, G: np.ndarray, h: np.ndarray, soft: np.ndarray, labels: list[str]) -> str:
+        """Name the constraint group that makes stage 1 infeasible (failure path only)."""
+        from forceskills.control.qp import TwoStageQP
+
+        probe = TwoStageQP(self.n)
+        eye = np.eye(self.n)
+        zero = np.zeros(self.n)
+        hard = ~soft
+        # joint bounds alone are always feasible (lo <= hi by construction)
+        for k in range(G.shape[0]):
+            if not hard[k]:
+                continue
+            sel = np.zeros(G.shape[0], dtype=bool)
+            sel[k] = True
+            _, _, r = probe.stage1(eye, zero, self._lo, self._hi, G[sel], h[sel], soft[sel], np.zeros(1))
+            if not r.ok:
+                return f"{labels[k]}+joint_limits"
+        for a in range(G.shape[0]):
+            for b in range(a + 1, G.shape[0]):
+                sel = np.zeros(G.shape[0], dtype=bool)
+                sel[[a, b]] = True
+                _, _, r = probe.stage1(eye, zero, self._lo, self._hi, G[sel], h[sel], soft[sel],
+                                       np.zeros(2))
+                if not r.ok:
+                    return f"{labels[a]}+{labels[b]}"
+        return "numerical"
+
+    def _fallback(self, q: np.ndarray, v: np.ndarray, reason: str) -> StepResult:
+        res = self.result
+        res.ok = False
+        res.reason = reason
+        self.failures += 1
+        u = braking_command(v, self._lo, self._hi, self.ts)
+        return self._finish(q, v, u, None)
+
+    def _finish(self, q: np.ndarray, v: np.ndarray, u: np.ndarray, gen: TrajectoryGenerator | None) -> StepResult:
+        ts = self.ts
+        res = self.result
+        res.u[:] = u
+        res.q_next[:] = q + ts * v + 0.5 * ts * ts * u  # (34)
+        res.v_next[:] = v + ts * u
+        # achieved task acceleration and next velocity (33c)
+        np.matmul(self.J, u, out=self._a_task)
+        self._a_task += self.dJdq
+        v_next_task = self.xdot + ts * self._a_task
+        if gen is not None:
+            self.admittance.update(v_next_task, gen.v_next)  # (35)
+        else:
+            self.admittance.dxdot[:] = 0.0
+        return res

@@ -1,0 +1,34 @@
+"""Tracking cost L (8) of the predicted next task state against its reference, (9a), (33a).
+
+With e = x_{k+1} − x̃ = c_p + ½Ts² J u and ė = ẋ_{k+1} − ẋ̃ = c_v + Ts J u
+(c_p = a_p − x̃, c_v = a_v − ẋ̃, angles wrapped) and diagonal weights,
+
+    L = ½ eᵀQ_p e + ½ ėᵀQ_v ė + eᵀQ_pv ė + g_pᵀ e + g_vᵀ ė
+
+is the quadratic ½uᵀHu + fᵀu + const with, after dividing by Ts² (which
+does not move the minimiser and keeps the QP well scaled),
+
+    H = Jᵀ W J,   W = diag(¼Ts² q_p + q_v + Ts q_pv)
+    f = Jᵀ r,     r = ½(q_p c_p + q_pv c_v + g_p) + (q_v c_v + q_pv c_p + g_v)/Ts
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def tracking_cost(J: np.ndarray, c_p: np.ndarray, c_v: np.ndarray, qp: np.ndarray, qv: np.ndarray,
+                  qpv: np.ndarray, gp: np.ndarray, gv: np.ndarray, ts: float,
+                  H_out: np.ndarray, f_out: np.ndarray) -> None:
+    """Fill H (n x n) and f (n) of the stage-1 cost, scaled by 1/Ts²."""
+    w = 0.25 * ts * ts * qp + qv + ts * qpv
+    r = 0.5 * (qp * c_p + qpv * c_v + gp) + (qv * c_v + qpv * c_p + gv) / ts
+    WJ = J * w[:, None]
+    np.matmul(J.T, WJ, out=H_out)
+    np.matmul(J.T, r, out=f_out)
+
+
+def tracking_cost_value(e: np.ndarray, edot: np.ndarray, qp: np.ndarray, qv: np.ndarray, qpv: np.ndarray,
+                        gp: np.ndarray, gv: np.ndarray) -> float:
+    """L(e, ė) of (8) with diagonal weights (for tests and diagnostics)."""
+    return float(0.5 * e @ (qp * e) + 0.5 * edot @ (qv * edot) + e @ (qpv * edot) + gp @ e + gv @ edot)

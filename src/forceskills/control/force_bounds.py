@@ -1,0 +1,104 @@
+"""Robust bounds on a contact force by invariance control, eqs. (16)-(32), (37)-(39).
+
+Sign convention (``docs/controller.md``): along a constrained component with
+``direction`` s, the penetration is ξ = s·x_c and the contact force is
+positive when pressing, F = K (ξ − ξ₀) ≥ 0, so Ḟ = K ξ̇ and F̈ = K ξ̈. The
+paper's (16), (21) and (25) carry the opposite sign of K; with this
+convention the state update (24)-(25) reads
+
+    π_{k+1} = [F, Ḟ]_{k+1} = A π̂_k + B ξ̈_k,   π̂ = [F, ξ̇],
+    A = [[1, K·Ts], [0, K]],   B = [½·K·Ts², K·Ts]
+
+and (37) follows unchanged: a_Fmax = s·J_c, b_Fmax = ā − s·J̇_c q̇.
+
+The invariance functions (30)-(31) use the braking capacity F̈_max = K·γx.
+The reachable set (28) of π_{k+1} for a given ξ̈ is the image of the box
+K × Δ^F × V^F; its convex hull has the images of the box's 2·2·4 = 16
+corners as vertices, and both invariance functions are convex in π, so
+their maximum over the reachable set is attained at those vertices.
+
+Instead of switching on the constraint ξ̈ ≤ −γx when a vertex reaches the
+boundary (32), :func:`robust_acceleration_bounds` returns the largest ξ̈
+(and the smallest, for F_min) for which *every* vertex stays in the
+invariant set. On the boundary it is exactly −γx (resp. +γx), the paper's
+(37); inside, it is looser and the row is inactive: no switching, no
+chattering, and the bound holds for every K in [K_min, K_max], every noise
+and model error in their boxes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from forceskills.control.commands import ForceBound
+
+
+def phi_max(F: float, Fdot: float, f_max: float, fdd_max: float) -> float:
+    """Φ(π, F_max), eq. (30): ≤ 0 iff braking at F̈_max keeps F ≤ F_max."""
+    if Fdot <= 0.0:
+        return F - f_max
+    return F + Fdot * Fdot / (2.0 * fdd_max) - f_max
+
+
+def phi_min(F: float, Fdot: float, f_min: float, fdd_max: float) -> float:
+    """Φ(π, F_min), eq. (31): ≤ 0 iff braking at F̈_max keeps F ≥ F_min."""
+    if Fdot >= 0.0:
+        return f_min - F
+    return -F + Fdot * Fdot / (2.0 * fdd_max) + f_min
+
+
+def vertices(bound: ForceBound) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Corners of the uncertainty box: (K, ΔF, v_F on F, v_F on Ḟ), 16 each."""
+    ks, dfs, v1s, v2s = [], [], [], []
+    e1, e2 = bound.model_error
+    for K in (bound.k_min, bound.k_max):
+        for dF in (-bound.noise, bound.noise):
+            for v1 in (-e1, e1):
+                for v2 in (-e2, e2):
+                    ks.append(K)
+                    dfs.append(dF)
+                    v1s.append(v1)
+                    v2s.append(v2)
+    return np.array(ks), np.array(dfs), np.array(v1s), np.array(v2s)
+
+
+def reachable_vertices(F: float, xi_dot: float, xi_ddot: float, ts: float,
+                       bound: ForceBound) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertices (F_{k+1}, Ḟ_{k+1}, K) of the reachable set (28) for one ξ̈."""
+    K, dF, v1, v2 = vertices(bound)
+    Fn = F + dF + K * ts * xi_dot + 0.5 * K * ts * ts * xi_ddot + v1
+    Fdn = K * xi_dot + K * ts * xi_ddot + v2
+    return Fn, Fdn, K
+
+
+def _max_rate(c: np.ndarray, cap: np.ndarray, ts: float) -> np.ndarray:
+    """Largest w with ½·Ts·w + max(w, 0)²/(2·cap) ≤ c."""
+    out = np.empty_like(c)
+    pos = c >= 0
+    out[pos] = cap[pos] * (-0.5 * ts + np.sqrt(0.25 * ts * ts + 2.0 * c[pos] / cap[pos]))
+    out[~pos] = 2.0 * c[~pos] / ts
+    return out
+
+
+def robust_acceleration_bounds(F: float, xi_dot: float, ts: float, bound: ForceBound,
+                               lower_active: bool = True) -> tuple[float, float]:
+    """(a_lo, a_hi): the penetration accelerations ξ̈ for which every vertex of
+    the reachable set satisfies Φ(π_{k+1}, F_max) ≤ 0 (a ≤ a_hi) and, when
+    ``lower_active``, Φ(π_{k+1}, F_min) ≤ 0 (a ≥ a_lo; −inf otherwise).
+
+    Derivation: with w = Ḟ_{k+1} = K(ξ̇ + Ts·a) + v₂ the next force is
+    F_{k+1} = F + ΔF + v₁ + ½·K·Ts·ξ̇ − ½·Ts·v₂ + ½·Ts·w, so each condition is
+    ½·Ts·w + max(w, 0)²/(2Kγ) ≤ c, monotone in w, solved in closed form.
+    """
+    K, dF, v1, v2 = vertices(bound)
+    cap = K * bound.gamma
+    base = F + dF + v1 + 0.5 * K * ts * xi_dot - 0.5 * ts * v2
+    w_hi = _max_rate(bound.f_max - base, cap, ts)
+    a_hi = float(np.min((w_hi - v2 - K * xi_dot) / (K * ts)))
+    if not lower_active:
+        return -math.inf, a_hi
+    w_lo = -_max_rate(base - bound.f_min, cap, ts)
+    a_lo = float(np.max((w_lo - v2 - K * xi_dot) / (K * ts)))
+    return a_lo, a_hi

@@ -1,0 +1,110 @@
+"""The two-stage QP (9), (33), (11)-(12), (38)-(39), solved by DAQP.
+
+Decision vector z = [u; ε]: the joint accelerations and one slack per soft
+force-bound row (38). Stage 1 minimises the tracking cost (plus ρ‖ε‖², (39))
+under the joint bounds lo ≤ u ≤ hi and the force rows G u − ε ≤ h. Stage 2
+keeps the stage-1 task accelerations, J u = J u⁰ (11), keeps the stage-1
+slacks fixed, and minimises ½uᵀQ_u u + g_uᵀu (12). Each stage keeps its own
+DAQP workspace, so the active set of the previous cycle warm-starts the
+next solve; the workspace is rebuilt only when the problem's shape changes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import daqp
+import numpy as np
+
+_INF = 1e30
+EXIT_OK = (1, 2)  # optimal, soft-optimal
+
+
+@dataclass
+class QPResult:
+    ok: bool
+    exitflag: int
+    iterations: int
+
+
+class _Workspace:
+    """A DAQP model that is set up again only when the dimensions change."""
+
+    def __init__(self) -> None:
+        self.model: daqp.Model | None = None
+        self.shape: tuple[int, int, int] = (-1, -1, -1)
+
+    def solve(self, H: np.ndarray, f: np.ndarray, A: np.ndarray, bu: np.ndarray, bl: np.ndarray,
+              sense: np.ndarray, key: int) -> tuple[np.ndarray, int, int]:
+        shape = (H.shape[0], A.shape[0], key)
+        if self.model is None or shape != self.shape:
+            self.model = daqp.Model()
+            self.model.setup(H, f, A, bu, bl, sense)
+            self.shape = shape
+        else:
+            if A.shape[0]:
+                self.model.update(H=H, f=f, A=A, bupper=bu, blower=bl, sense=sense)
+            else:
+                self.model.update(H=H, f=f, bupper=bu, blower=bl, sense=sense)
+        x, _fval, exitflag, info = self.model.solve()
+        return np.asarray(x), int(exitflag), int(info["iterations"])
+
+    def reset(self) -> None:
+        self.model = None
+
+
+class TwoStageQP:
+    """Stage 1 (tracking) and stage 2 (null space) for ``n`` joints."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self._ws1 = _Workspace()
+        self._ws2 = _Workspace()
+
+    def reset(self) -> None:
+        self._ws1.reset()
+        self._ws2.reset()
+
+    def stage1(self, H: np.ndarray, f: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+               G: np.ndarray, h: np.ndarray, soft: np.ndarray, rho: np.ndarray,
+               key: int = 0) -> tuple[np.ndarray, np.ndarray, QPResult]:
+        """min ½uᵀHu + fᵀu + Σρ_i ε_i²  s.t. lo ≤ u ≤ hi, G u − S ε ≤ h, ε ≥ 0.
+
+        ``soft`` is a boolean per row of G; each soft row gets its own slack.
+        Returns (u, ε, result)."""
+        n = self.n
+        ns = int(soft.sum())
+        nz = n + ns
+        Hz = np.zeros((nz, nz))
+        Hz[:n, :n] = H
+        fz = np.zeros(nz)
+        fz[:n] = f
+        A = np.zeros((G.shape[0], nz))
+        A[:, :n] = G
+        if ns:
+            idx = np.flatnonzero(soft)
+            Hz[n + np.arange(ns), n + np.arange(ns)] = 2.0 * rho[idx]
+            A[idx, n + np.arange(ns)] = -1.0
+        bu = np.concatenate([hi, np.full(ns, _INF), h])
+        bl = np.concatenate([lo, np.zeros(ns), np.full(G.shape[0], -_INF)])
+        sense = np.zeros(nz + G.shape[0], dtype=np.int32)
+        z, flag, it = self._ws1.solve(Hz, fz, A, bu, bl, sense, key)
+        ok = flag in EXIT_OK and bool(np.all(np.isfinite(z)))
+        if not ok:
+            self._ws1.reset()
+        return z[:n].copy(), z[n:].copy(), QPResult(ok, flag, it)
+
+    def stage2(self, Qu: np.ndarray, gu: np.ndarray, J: np.ndarray, Ju0: np.ndarray, lo: np.ndarray,
+               hi: np.ndarray, G: np.ndarray, h_eff: np.ndarray, key: int = 0) -> tuple[np.ndarray, QPResult]:
+        """min ½uᵀQ_u u + g_uᵀu  s.t. J u = J u⁰, lo ≤ u ≤ hi, G u ≤ h + ε⁰ (12)."""
+        A = np.vstack([J, G]) if G.shape[0] else J
+        m = J.shape[0]
+        bu = np.concatenate([hi, Ju0, h_eff])
+        bl = np.concatenate([lo, Ju0, np.full(G.shape[0], -_INF)])
+        sense = np.zeros(self.n + A.shape[0], dtype=np.int32)
+        sense[self.n:self.n + m] = 5  # equality rows
+        u, flag, it = self._ws2.solve(Qu, gu, A, bu, bl, sense, key)
+        ok = flag in EXIT_OK and bool(np.all(np.isfinite(u)))
+        if not ok:
+            self._ws2.reset()
+        return u.copy(), QPResult(ok, flag, it)

@@ -1,0 +1,92 @@
+"""Trajectory generation (section 3.1, (A.6)): Ruckig, one degree of freedom per task component.
+
+Every cycle the generator is re-seeded from the current state of motion of
+the task ("a new trajectory from the current state of motion to the target
+state of motion", 3.1) and returns the state one sample ahead,
+(x_gen_{k+1}, ẋ_gen_{k+1}). Components in P mode use Ruckig's position
+interface, components in V mode its velocity interface; the components are
+not synchronised (each is its own 1-DoF problem, one Ruckig call for all).
+The seed is chosen by the controller (``docs/admittance.md``: compliant
+components are seeded with the measured velocity minus the admittance's own).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, Synchronization
+
+
+class TrajectoryGenerator:
+    """Ruckig over ``m`` independent components, sampled at ``ts``."""
+
+    def __init__(self, m: int, ts: float) -> None:
+        self.m = m
+        self.ts = ts
+        self._otg = Ruckig(m, ts)
+        self._inp = InputParameter(m)
+        self._out = OutputParameter(m)
+        self._inp.synchronization = Synchronization.No
+        self._interfaces = [ControlInterface.Position] * m
+        self._inp.per_dof_control_interface = list(self._interfaces)
+        self.x_next = np.zeros(m)
+        self.v_next = np.zeros(m)
+        self.a_next = np.zeros(m)
+        self.failed = False
+
+    def step(
+        self,
+        x: np.ndarray,
+        v: np.ndarray,
+        a: np.ndarray,
+        velocity_mode: np.ndarray,
+        target: np.ndarray,
+        v_max: np.ndarray,
+        a_max: np.ndarray,
+        j_max: np.ndarray,
+    ) -> bool:
+        """Re-seed at (x, v, a) and sample the trajectory at Ts.
+
+        ``target`` holds positions for P components and velocities for V
+        components (``velocity_mode`` True). Returns False (and holds the
+        seed, decelerating at a_max) when Ruckig rejects the input.
+        """
+        inp = self._inp
+        changed = False
+        for i in range(self.m):
+            ci = ControlInterface.Velocity if velocity_mode[i] else ControlInterface.Position
+            if ci != self._interfaces[i]:
+                self._interfaces[i] = ci
+                changed = True
+        if changed:
+            inp.per_dof_control_interface = list(self._interfaces)
+        # Ruckig wants current velocities/accelerations that respect the limits
+        # only for position targets; it brakes on its own otherwise.
+        inp.current_position = x
+        inp.current_velocity = v
+        inp.current_acceleration = np.clip(a, -a_max, a_max)
+        tp = np.where(velocity_mode, 0.0, target)
+        tv = np.where(velocity_mode, np.clip(target, -v_max, v_max), 0.0)
+        inp.target_position = tp
+        inp.target_velocity = tv
+        inp.target_acceleration = np.zeros(self.m)
+        inp.max_velocity = v_max
+        inp.max_acceleration = a_max
+        inp.max_jerk = j_max
+        try:
+            res = self._otg.update(inp, self._out)
+        except Exception:  # ruckig raises RuckigError on some invalid inputs
+            res = Result.Error
+        if res in (Result.Working, Result.Finished):
+            self.x_next[:] = self._out.new_position
+            self.v_next[:] = self._out.new_velocity
+            self.a_next[:] = self._out.new_acceleration
+            self.failed = False
+            return True
+        # fallback: decelerate at a_max toward zero velocity
+        ts = self.ts
+        dv = np.clip(-v, -a_max * ts, a_max * ts)
+        self.v_next[:] = v + dv
+        self.x_next[:] = x + 0.5 * ts * (v + self.v_next)
+        self.a_next[:] = dv / ts
+        self.failed = True
+        return False
