@@ -77,6 +77,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ForceSkillsError as exc:
         print(f"forceskills: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # output piped into a pager that quit
+        return 0
     except KeyboardInterrupt:
         print("forceskills: interrupted", file=sys.stderr)
         return 130

@@ -66,6 +66,14 @@ def normalize_components(components: Sequence[str] | str) -> tuple[str, ...]:
     return tuple(sorted(out, key=COMPONENTS.index))
 
 
+def _skew(a: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """[a]x, so that [a]x b = a × b (filled in place)."""
+    out[0, 1], out[0, 2] = -a[2], a[1]
+    out[1, 0], out[1, 2] = a[2], -a[0]
+    out[2, 0], out[2, 1] = -a[1], a[0]
+    return out
+
+
 @dataclass
 class TaskState:
     """One evaluation of a task variable (all arrays preallocated, reused)."""
@@ -144,6 +152,8 @@ class PoseTask:
         self._Tinv = np.zeros((3, 3))
         self._Tdot = np.zeros((3, 3))
         self._R = np.eye(3)
+        self._S1 = np.zeros((3, 3))
+        self._S2 = np.zeros((3, 3))
         self.state = TaskState(
             x=np.zeros(m), xdot=np.zeros(m), J=np.zeros((m, len(self.columns))),
             dJdq=np.zeros(m), drift=np.zeros(m), columns=self.columns,
@@ -185,24 +195,24 @@ class PoseTask:
             RLt = RL.T
             x6[:3] = RLt @ d
             np.matmul(RLt, RF, out=self._R)
-            # [d]x J_wL = cross(d, J_wL columns)
+            Sd = _skew(d, self._S1)
+            Sw = _skew(wL, self._S2)
             JwL = self._JL[3:]
-            dxJ = np.cross(d, JwL.T).T
-            J6[:3] = RLt @ (self._JF[:3] - self._JL[:3] + dxJ)
+            # [d]x J_wL: the leader's rotation swings the follower's offset
+            J6[:3] = RLt @ (self._JF[:3] - self._JL[:3] + Sd @ JwL)
             J6[3:] = RLt @ (self._JF[3:] - JwL)
-            y = dd - np.cross(wL, d)
+            y = dd - Sw @ d
             xd6[:3] = RLt @ y
             wr = wF - wL
             xd6[3:] = RLt @ wr
-            dd6[:3] = RLt @ ((aF - aL) - np.cross(alL, d) - np.cross(wL, dd) - np.cross(wL, y))
-            dd6[3:] = RLt @ ((alF - alL) - np.cross(wL, wr))
+            dd6[:3] = RLt @ ((aF - aL) + Sd @ alL - Sw @ (dd + y))
+            dd6[3:] = RLt @ ((alF - alL) - Sw @ wr)
         # Euler part: angles, rates and their J̇q̇
         matrix_to_euler(self._R, x6[3:])
         phi, theta = x6[3], x6[4]
         ct = math.cos(theta)
         Tinv = rate_matrix_inverse(phi, theta, self._Tinv)
-        w_r = xd6[3:].copy()
-        edot = Tinv @ w_r
+        edot = Tinv @ xd6[3:]
         Tdot = rate_matrix_dot(phi, theta, edot[0], edot[1], self._Tdot)
         J6[3:] = Tinv @ J6[3:]
         dd6[3:] = Tinv @ (dd6[3:] - Tdot @ edot)
