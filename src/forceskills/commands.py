@@ -10,3 +10,7 @@ REGISTRARS: list[Callable[[argparse._SubParsersAction], None]] = []
 from forceskills.analysis.admittance_tuning import register as _register_tune_admittance  # noqa: E402
 
 REGISTRARS.append(_register_tune_admittance)
+
+from forceskills.scenarios.cli import register as _register_scenarios  # noqa: E402
+
+REGISTRARS.append(_register_scenarios)

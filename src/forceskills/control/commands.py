@@ -57,8 +57,10 @@ class ForceBound:
     half-widths of the model-error box v^F on (F, Ḟ) (19); ``gamma``: the
     braking acceleration γx > 0 of (32) along the component; ``soft``: the
     slack weight ρ of (38-39), ``None`` for a hard constraint.
-    ``f_min`` is enforced only once the force has reached it (before contact
-    the lower bound would demand an impact).
+    ``f_min`` is enforced only once the measured force minus the noise and
+    model-error half-widths has reached it (before contact the lower bound
+    would demand an impact, and a noisy first touch would make it conflict
+    with the upper one).
     """
 
     f_min: float

@@ -313,7 +313,9 @@ class ReactiveForceController:
             s = fb.direction
             F = -s * mu[i]
             self.contact_force[i] = F
-            if F >= fb.f_min:
+            # F_min is enforced once the force is certainly above it (every
+            # vertex of the noise and model-error box), never before contact
+            if F - fb.noise - fb.model_error[0] >= fb.f_min:
                 self._fmin_active[i] = True
             xi_dot = s * self.xdot[i]
             a_lo, a_hi = robust_acceleration_bounds(F, xi_dot, self.ts, fb, bool(self._fmin_active[i]))
@@ -373,7 +375,10 @@ class ReactiveForceController:
     def _finish(self, q: np.ndarray, v: np.ndarray, u: np.ndarray, gen: TrajectoryGenerator | None) -> StepResult:
         ts = self.ts
         res = self.result
-        res.u[:] = u
+        # the solver meets bounds to its primal tolerance (1e-6); the joint
+        # bounds are hard, so project onto them exactly
+        np.clip(u, self._lo, self._hi, out=res.u)
+        u = res.u
         res.q_next[:] = q + ts * v + 0.5 * ts * ts * u  # (34)
         res.v_next[:] = v + ts * u
         # achieved task acceleration and next velocity (33c)

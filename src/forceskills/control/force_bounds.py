@@ -24,6 +24,20 @@ invariant set. On the boundary it is exactly −γx (resp. +γx), the paper's
 (37); inside, it is looser and the row is inactive: no switching, no
 chattering, and the bound holds for every K in [K_min, K_max], every noise
 and model error in their boxes.
+
+A vertex can lie *outside* the invariant set while the true state is inside
+(a noisy measurement near a bound): no input brings it back in one cycle.
+Such a vertex is only required not to get worse, Φ_v(k+1) ≤ max(0, Φ_v(k)).
+This keeps the *true* state invariant: with the truth's stiffness, the
+change of Φ over one cycle does not depend on the force offset, and the
+noise vertex on the bound's side lies beyond the truth; so Φ_true(k+1) ≤ 0
+whenever Φ_true(k) ≤ 0, for every K in [K_min, K_max] (the change is
+linear in K). When *every* vertex is outside, the true state certainly is,
+and the paper's rule applies: brake (retreat) at γx, ξ̈ ≤ −γx (32), (37).
+Otherwise braking at γx always satisfies the relaxed conditions, so
+a_hi ≥ −γx and a_lo ≤ +γx (clamped there as well, for the model-error
+box), and the two bounds conflict only when the band is narrower than the
+uncertainty.
 """
 
 from __future__ import annotations
@@ -33,6 +47,11 @@ import math
 import numpy as np
 
 from forceskills.control.commands import ForceBound
+
+#: tightening of the force rows (m/s²), ten times DAQP's primal tolerance, so
+#: that the solved acceleration meets the exact bound rather than the bound
+#: plus the solver's tolerance
+ROW_MARGIN = 1e-5
 
 
 def phi_max(F: float, Fdot: float, f_max: float, fdd_max: float) -> float:
@@ -84,9 +103,10 @@ def _max_rate(c: np.ndarray, cap: np.ndarray, ts: float) -> np.ndarray:
 
 def robust_acceleration_bounds(F: float, xi_dot: float, ts: float, bound: ForceBound,
                                lower_active: bool = True) -> tuple[float, float]:
-    """(a_lo, a_hi): the penetration accelerations ξ̈ for which every vertex of
-    the reachable set satisfies Φ(π_{k+1}, F_max) ≤ 0 (a ≤ a_hi) and, when
-    ``lower_active``, Φ(π_{k+1}, F_min) ≤ 0 (a ≥ a_lo; −inf otherwise).
+    """(a_lo, a_hi): the penetration accelerations ξ̈ for which every vertex v of
+    the reachable set satisfies Φ(π_{k+1}, F_max) ≤ max(0, Φ_v(π_k, F_max))
+    (a ≤ a_hi) and, when ``lower_active``, the same for F_min (a ≥ a_lo;
+    −inf otherwise).
 
     Derivation: with w = Ḟ_{k+1} = K(ξ̇ + Ts·a) + v₂ the next force is
     F_{k+1} = F + ΔF + v₁ + ½·K·Ts·ξ̇ − ½·Ts·v₂ + ½·Ts·w, so each condition is
@@ -95,10 +115,23 @@ def robust_acceleration_bounds(F: float, xi_dot: float, ts: float, bound: ForceB
     K, dF, v1, v2 = vertices(bound)
     cap = K * bound.gamma
     base = F + dF + v1 + 0.5 * K * ts * xi_dot - 0.5 * ts * v2
-    w_hi = _max_rate(bound.f_max - base, cap, ts)
-    a_hi = float(np.min((w_hi - v2 - K * xi_dot) / (K * ts)))
+    # current invariance functions of the vertices (30), (31): a vertex that is
+    # already outside may not get worse, but need not get back in one cycle
+    Fv = F + dF
+    toward = K * max(xi_dot, 0.0) ** 2 / (2.0 * bound.gamma)
+    away = K * min(xi_dot, 0.0) ** 2 / (2.0 * bound.gamma)
+    over_hi = np.maximum(0.0, Fv + toward - bound.f_max)
+    w_hi = _max_rate(bound.f_max - base + over_hi, cap, ts)
+    a_hi = max(float(np.min((w_hi - v2 - K * xi_dot) / (K * ts))), -bound.gamma)
+    if np.all(over_hi > 0.0):
+        # every vertex outside: the true state certainly is; brake at γx (32), (37)
+        a_hi = min(a_hi, -bound.gamma)
+    a_hi -= ROW_MARGIN
     if not lower_active:
         return -math.inf, a_hi
-    w_lo = -_max_rate(base - bound.f_min, cap, ts)
-    a_lo = float(np.max((w_lo - v2 - K * xi_dot) / (K * ts)))
-    return a_lo, a_hi
+    over_lo = np.maximum(0.0, bound.f_min - Fv + away)
+    w_lo = -_max_rate(base - bound.f_min + over_lo, cap, ts)
+    a_lo = min(float(np.max((w_lo - v2 - K * xi_dot) / (K * ts))), bound.gamma)
+    if np.all(over_lo > 0.0):
+        a_lo = max(a_lo, bound.gamma)
+    return a_lo + ROW_MARGIN, a_hi

@@ -138,7 +138,7 @@ class RobotModel:
         """6 x nq geometric Jacobian of ``frame`` (linear rows first, base frame)."""
         self._check(q)
         fid = self.frame_id(frame)
-        return np.array(pin.computeFrameJacobian(self.model, self.data, q, fid, _LWA))
+        return np.array(pin.computeFrameJacobian(self.model, self.data, q, fid, _LWA)).reshape(6, self.nq)
 
     def frame_dJdq(self, q: np.ndarray, v: np.ndarray, frame: str) -> np.ndarray:
         """J̇(q, q̇)·q̇ of ``frame_jacobian`` (6,), linear rows first, base frame."""
@@ -154,7 +154,7 @@ class RobotModel:
         """Copy the pose, Jacobian, twist and J̇q̇ of frame ``fid`` from the
         workspace filled by :meth:`update_kinematics` (called with ``v``)."""
         pose_out[:, :] = self.data.oMf[fid].homogeneous
-        jac_out[:, :] = pin.getFrameJacobian(self.model, self.data, fid, _LWA)
+        jac_out[:, :] = pin.getFrameJacobian(self.model, self.data, fid, _LWA).reshape(6, self.nq)
         twist_out[:] = pin.getFrameVelocity(self.model, self.data, fid, _LWA).vector
         acc_out[:] = pin.getFrameClassicalAcceleration(self.model, self.data, fid, _LWA).vector
 

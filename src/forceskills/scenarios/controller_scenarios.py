@@ -1,0 +1,246 @@
+"""Controller scenarios without a physics engine: the kinematic plant and virtual springs.
+
+* ``force-bound``: the YuMi right TCP pushes along its z axis into a spring
+  surface; the robust bound (16)-(32), (37) keeps the true force in
+  [f_min, f_max] for any true stiffness in [k_min, k_max].
+* ``joint-limits``: the right arm driven in P mode at full speed toward a
+  pose that needs joints beyond their limits (5)-(7).
+* ``admittance-1dof``: the peg-orientation loop of Appendix A on the real
+  controller: the right wrist's last joint turns the TCP about its own z
+  axis, so ψ of the TCP is that joint plus a constant (J = 1, J̇q̇ = 0), and a
+  Kelvin-Voigt torque (A.1) acts on ψ.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from forceskills.control.commands import Admittance, AxisCommand, ForceBound, Limits, Mode
+from forceskills.control.controller import ReactiveForceController
+from forceskills.robots.ik import solve_ik
+from forceskills.robots.loader import load_robot
+from forceskills.scenarios.registry import Param, Scenario, ScenarioOutcome, register
+from forceskills.sim.kinematic import KinematicCell, SpringContact
+from forceskills.tasks.pose import COMPONENTS, PoseTask
+
+#: a comfortable right-arm configuration of the YuMi (found by IK, see _right_arm_start)
+_Q_GUESS = np.array([0.5, -1.2, -1.0, 0.3, 0.0, 0.8, 0.0])
+#: the TCP start pose of the right-arm scenarios: 0.40 m ahead, 0.20 m right, 0.15 m up, z axis down
+START_POSE = np.array([0.40, -0.20, 0.15, math.pi, 0.0, 0.0])
+
+
+def _right_arm_start() -> tuple[Any, PoseTask, np.ndarray]:
+    robot = load_robot("yumi", joints="right")
+    task = PoseTask(robot, "tcp_right", None, COMPONENTS, name="tcp")
+    q0 = solve_ik(task, START_POSE, _Q_GUESS)
+    return robot, task, q0
+
+
+def _run_loop(cell: KinematicCell, ctrl: ReactiveForceController, duration: float, record: Any) -> tuple[list[float], int]:
+    times: list[float] = []
+    steps = int(round(duration / ctrl.ts))
+    failures = 0
+    for _ in range(steps):
+        q, v, mu = cell.read()
+        t0 = time.perf_counter()
+        res = ctrl.step(q, v, mu)
+        times.append(time.perf_counter() - t0)
+        if not res.ok:
+            failures += 1
+        record(cell, ctrl, res)
+        cell.write(res.q_next, res.v_next)
+    return times, failures
+
+
+# ------------------------------------------------------------------ force-bound
+def run_force_bound(p: dict[str, Any]) -> ScenarioOutcome:
+    robot, task, q0 = _right_arm_start()
+    ctrl = ReactiveForceController(robot, [task], ts=p["ts"])
+    z = ctrl.axis("tcp.z")
+    sigma = p["force_noise_N"]
+    # the controller's noise box: 3 standard deviations; the cell clips its
+    # Gaussian noise there, so the noise is bounded as Remark 1 assumes
+    box = 3.0 * sigma
+    bound = ForceBound(f_min=p["f_min_N"], f_max=p["f_max_N"], k_min=p["k_min"], k_max=p["k_max"],
+                       direction=-1, gamma=p["gamma"], noise=box)
+    ctrl.set_command(z, AxisCommand(Mode.V, -p["speed_mm_s"] / 1000.0, force_bound=bound,
+                                    limits=Limits(0.05, 0.5, 10.0)))
+    gap = p["gap_mm"] / 1000.0
+    surface = SpringContact(axis=z, x0=START_POSE[2] - gap, stiffness=p["stiffness_N_m"], direction=-1)
+    cell = KinematicCell(ctrl, q0, contacts=[surface], force_noise=sigma, noise_bound=box, seed=p["seed"])
+    forces: list[float] = []
+    trace: list[dict[str, Any]] = [{"t": 0.0, "state": "approach", "reason": "start"}]
+    state = {"reached": False, "lost": False, "fmin": math.inf, "fmax": -math.inf}
+
+    def record(cell: KinematicCell, ctrl: ReactiveForceController, res: Any) -> None:
+        F = float(cell.contact_forces[0])
+        forces.append(F)
+        if not state["reached"] and F >= p["f_min_N"]:
+            state["reached"] = True
+            trace.append({"t": cell.time, "state": "bounded", "reason": f"force reached f_min ({F:.3f} N)"})
+        if state["reached"]:
+            state["fmin"] = min(state["fmin"], F)
+            state["fmax"] = max(state["fmax"], F)
+            if F <= 0.0 and not state["lost"]:
+                state["lost"] = True
+                trace.append({"t": cell.time, "state": "bounded", "reason": "contact lost"})
+
+    times, failures = _run_loop(cell, ctrl, p["duration_s"], record)
+    reached = bool(state["reached"])
+    fmin = state["fmin"] if reached else 0.0
+    fmax = state["fmax"] if reached else max(forces, default=0.0)
+    tol = 1e-9
+    ok = reached and not state["lost"] and fmin >= p["f_min_N"] - box - tol and fmax <= p["f_max_N"] + box + tol
+    metrics = {
+        "force_min_N": fmin, "force_max_N": fmax, "contact_lost": bool(state["lost"]),
+        "reached_f_min": reached, "final_force_N": forces[-1] if forces else 0.0,
+        "noise_box_N": box,
+    }
+    return ScenarioOutcome(ok, metrics, trace, times, failures, cell.time)
+
+
+register(Scenario(
+    "force-bound",
+    "YuMi right TCP pushes along its z axis into a spring surface under a robust force bound (16)-(32), (37)",
+    (
+        Param("speed_mm_s", 5.0, "mm/s", "approach speed", float, 0.0, 50.0),
+        Param("stiffness_N_m", 1450.0, "N/m", "true stiffness of the surface", float, 1.0, 1e6),
+        Param("f_min_N", 0.2, "N", "lower force bound", float, 0.0, 100.0),
+        Param("f_max_N", 0.5, "N", "upper force bound", float, 0.0, 100.0),
+        Param("k_min", 1300.0, "N/m", "controller's stiffness interval, lower end", float, 1.0, 1e6),
+        Param("k_max", 1600.0, "N/m", "controller's stiffness interval, upper end", float, 1.0, 1e6),
+        Param("force_noise_N", 0.0, "N", "std of the force measurement noise (clipped at 3 std)", float, 0.0, 10.0),
+        Param("gamma", 0.05, "m/s^2", "braking acceleration gamma_x of (32)", float, 1e-4, 10.0),
+        Param("gap_mm", 2.0, "mm", "initial distance to the surface", float, 0.0, 100.0),
+        Param("duration_s", 2.0, "s", "simulated time", float, 0.01, 600.0),
+        Param("ts", 0.004, "s", "control period", float, 1e-4, 0.02),
+        Param("seed", 0, "", "noise seed", int, 0, 2**31),
+    ),
+    run_force_bound,
+))
+
+
+# ----------------------------------------------------------------- joint-limits
+def run_joint_limits(p: dict[str, Any]) -> ScenarioOutcome:
+    robot, task, q0 = _right_arm_start()
+    ctrl = ReactiveForceController(robot, [task], ts=p["ts"])
+    # 0.2 m back, 0.2 m right, 0.4 m up and tilted by 69 deg about y: reaching it
+    # needs axes 7 and 5 beyond their ranges (they end at their limits)
+    lin = Limits(p["task_speed_m_s"], 20.0, 500.0)
+    ang = Limits(10.0, 100.0, 2000.0)
+    target = START_POSE + np.array([-0.2, -0.2, 0.4, 0.0, 1.2, 0.0])
+    for i, c in enumerate(COMPONENTS):
+        ctrl.set_command(f"tcp.{c}", AxisCommand(Mode.P, float(target[i]), limits=ang if i >= 3 else lin))
+    cell = KinematicCell(ctrl, q0)
+    viol = np.zeros(1)
+    vr = np.zeros(1)
+    ar = np.zeros(1)
+
+    def record(cell: KinematicCell, ctrl: ReactiveForceController, res: Any) -> None:
+        qn = res.q_next
+        viol[0] = max(viol[0], float(np.max(np.maximum(qn - robot.q_max, robot.q_min - qn))))
+        vr[0] = max(vr[0], float(np.max(np.abs(res.v_next) / robot.v_max)))
+        ar[0] = max(ar[0], float(np.max(np.abs(res.u) / robot.a_max)))
+
+    times, failures = _run_loop(cell, ctrl, p["duration_s"], record)
+    at_limit = int(np.sum((cell.q >= robot.q_max - 1e-3) | (cell.q <= robot.q_min + 1e-3)))
+    metrics = {
+        "max_position_violation_rad": max(0.0, viol[0]),
+        "max_velocity_ratio": vr[0],
+        "max_acceleration_ratio": ar[0],
+        "joints_at_limit": at_limit,
+        "final_task_error_m": float(np.linalg.norm(ctrl.x[:3] - target[:3])),
+    }
+    tol = 1e-9
+    ok = (metrics["max_position_violation_rad"] <= tol and vr[0] <= 1 + tol and ar[0] <= 1 + tol
+          and failures == 0)
+    return ScenarioOutcome(ok, metrics, [{"t": 0.0, "state": "move", "reason": "start"}], times, failures,
+                           cell.time)
+
+
+register(Scenario(
+    "joint-limits",
+    "YuMi right arm in P mode at full speed toward a pose beyond its joint limits (5)-(7)",
+    (
+        Param("task_speed_m_s", 1.5, "m/s", "task-space speed limit of the generator", float, 0.01, 10.0),
+        Param("duration_s", 3.0, "s", "simulated time", float, 0.01, 600.0),
+        Param("ts", 0.004, "s", "control period", float, 1e-4, 0.02),
+    ),
+    run_joint_limits,
+))
+
+
+# -------------------------------------------------------------- admittance-1dof
+def run_admittance_1dof(p: dict[str, Any]) -> ScenarioOutcome:
+    robot = load_robot("yumi", joints="right")
+    q_full = solve_ik(PoseTask(robot, "tcp_right", None, COMPONENTS), START_POSE, _Q_GUESS)
+    one = _one_dof_at(q_full)
+    task = PoseTask(one, "tcp_right", None, ("psi",), name="peg")
+    ctrl = ReactiveForceController(one, [task], ts=p["ts"], stage2="none")
+    psi = ctrl.axis("peg.psi")
+    ctrl.set_command(psi, AxisCommand(Mode.V, 0.0, admittance=Admittance(p["mass"], p["damping"])))
+    q0 = np.array([q_full[6]])
+    ctrl.evaluate_tasks(q0, np.zeros(1))
+    hole = float(ctrl.x[0]) - math.radians(p["offset_deg"])
+    env = SpringContact(axis=psi, x0=hole, stiffness=p["stiffness_N_m"], damping=p["env_damping"],
+                        two_sided=True)
+    cell = KinematicCell(ctrl, q0, contacts=[env])
+    err: list[float] = []
+
+    def record(cell: KinematicCell, ctrl: ReactiveForceController, res: Any) -> None:
+        err.append(float(ctrl.x[0] - hole))
+
+    times, failures = _run_loop(cell, ctrl, p["duration_s"], record)
+    e = np.abs(np.array(err))
+    n = len(e)
+    initial = float(e[: max(1, n // 10)].max())
+    final = float(e[-max(1, n // 10):].max())
+    # stable: bounded (never grows past twice the initial misalignment) and decaying
+    peak = float(e.max()) if n else 0.0
+    stable = bool(np.all(np.isfinite(e)) and peak <= 2.0 * initial and final < 0.05 * initial)
+    metrics = {"stable": stable, "final_amplitude": final, "initial_amplitude": initial, "peak_amplitude": peak,
+               "final_amplitude_ratio": final / initial if initial > 0 else 0.0}
+    return ScenarioOutcome(stable, metrics, [{"t": 0.0, "state": "compliant", "reason": "start"}], times,
+                           failures, cell.time)
+
+
+def _one_dof_at(q_arm: np.ndarray) -> Any:
+    """The right wrist's last joint alone, the other right-arm joints locked at ``q_arm``."""
+    import pinocchio as pin
+
+    from forceskills.robots.loader import SHIPPED
+    from forceskills.robots.model import RobotModel
+
+    spec = SHIPPED["yumi"]
+    full = pin.buildModelFromMJCF(str(spec.path()))
+    q_ref = np.zeros(full.nq)
+    for name, val in zip(spec.groups["right"].joint_names, q_arm):
+        jid = full.getJointId(name)
+        q_ref[full.joints[jid].idx_q] = val
+    keep = "yumi_joint_6_r"
+    lock = [j for j in range(1, full.njoints) if full.names[j] != keep]
+    red = pin.buildReducedModel(full, lock, q_ref)
+    return RobotModel(name="yumi-wrist", model=red, v_max=np.array([spec.v_max[keep]]),
+                      a_max=np.array([spec.a_max[keep]]), mjcf_path=spec.path(),
+                      limit_notes=spec.limit_notes)
+
+
+register(Scenario(
+    "admittance-1dof",
+    "Appendix A's 1-DoF peg-orientation loop on the real controller: admittance (13)-(15) against a "
+    "Kelvin-Voigt environment (A.1)",
+    (
+        Param("mass", 0.1, "kg m^2/rad", "admittance inertia M", float, 1e-9, 1e6),
+        Param("damping", 15.0, "N m s/rad", "admittance damping D", float, 1e-9, 1e6),
+        Param("stiffness_N_m", 1450.0, "N m/rad", "environment stiffness K_env", float, 0.0, 1e7),
+        Param("env_damping", 0.0, "N m s/rad", "environment damping D_env", float, 0.0, 1e6),
+        Param("offset_deg", 0.01, "deg", "initial misalignment theta - theta_hole (small: the Jury analysis is linear, large offsets saturate the joint acceleration)", float, -30.0, 30.0),
+        Param("ts", 0.004, "s", "control period", float, 1e-4, 0.02),
+        Param("duration_s", 4.0, "s", "simulated time", float, 0.01, 600.0),
+    ),
+    run_admittance_1dof,
+))

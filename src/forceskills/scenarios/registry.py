@@ -1,0 +1,176 @@
+"""Scenario registry, typed parameters with units, and the report format.
+
+A report is JSON:
+``{"scenario", "success", "params", "metrics": {...}, "trace": [...],
+"controller": {"cycles", "cycle_us": {"median", "p99", "p999", "max"},
+"qp_failures"}, "sim_time_s", "wall_time_s"}``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from forceskills.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class Param:
+    """One ``--set`` key: name (with its unit in the name where it has one), unit, default."""
+
+    key: str
+    default: Any
+    unit: str = ""
+    help: str = ""
+    kind: type = float
+    lo: float = -math.inf
+    hi: float = math.inf
+    choices: tuple[str, ...] = ()
+
+    def parse(self, text: str) -> Any:
+        if self.kind is bool:
+            t = text.strip().lower()
+            if t in ("1", "true", "yes", "on"):
+                return True
+            if t in ("0", "false", "no", "off"):
+                return False
+            raise ConfigError(f"{self.key}: expected true/false, got '{text}'")
+        if self.kind is str:
+            if self.choices and text not in self.choices:
+                raise ConfigError(f"{self.key}: expected one of {', '.join(self.choices)}, got '{text}'")
+            return text
+        try:
+            val = self.kind(text)
+        except ValueError:
+            raise ConfigError(f"{self.key}: expected a number{f' in {self.unit}' if self.unit else ''}, "
+                              f"got '{text}'") from None
+        self.check(val)
+        return val
+
+    def check(self, val: Any) -> None:
+        if self.kind in (int, float):
+            if not math.isfinite(float(val)):
+                raise ConfigError(f"{self.key}: must be finite, got {val}")
+            if not (self.lo <= float(val) <= self.hi):
+                raise ConfigError(f"{self.key}: {val} is out of range [{self.lo}, {self.hi}] {self.unit}".rstrip())
+
+    def describe(self) -> str:
+        rng = ""
+        if self.kind in (int, float) and (math.isfinite(self.lo) or math.isfinite(self.hi)):
+            rng = f" [{self.lo:g}..{self.hi:g}]"
+        unit = f" {self.unit}" if self.unit else ""
+        ch = f" ({'|'.join(self.choices)})" if self.choices else ""
+        return f"{self.key}={self.default}{unit}{rng}{ch}  {self.help}".rstrip()
+
+
+RunFn = Callable[[dict[str, Any]], "ScenarioOutcome"]
+
+
+@dataclass
+class ScenarioOutcome:
+    """What a scenario's run function returns; the registry adds timing."""
+
+    success: bool
+    metrics: dict[str, Any]
+    trace: list[dict[str, Any]] = field(default_factory=list)
+    cycle_times_s: Sequence[float] = ()
+    qp_failures: int = 0
+    sim_time_s: float = 0.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    params: tuple[Param, ...]
+    run: RunFn
+
+    def param(self, key: str) -> Param:
+        for p in self.params:
+            if p.key == key:
+                return p
+        raise ConfigError(self.unknown_key_message(key))
+
+    def unknown_key_message(self, key: str) -> str:
+        valid = "\n".join(f"  {p.describe()}" for p in self.params)
+        return f"scenario '{self.name}' has no key '{key}'; valid keys:\n{valid}"
+
+    def defaults(self) -> dict[str, Any]:
+        return {p.key: p.default for p in self.params}
+
+
+SCENARIOS: dict[str, Scenario] = {}
+
+
+def register(s: Scenario) -> Scenario:
+    SCENARIOS[s.name] = s
+    return s
+
+
+def _load_all() -> None:
+    # importing the modules registers their scenarios
+    from forceskills.scenarios import controller_scenarios  # noqa: F401
+    try:
+        from forceskills.scenarios import assembly_scenarios  # noqa: F401
+    except ImportError:  # pragma: no cover - lands with the MuJoCo scenarios
+        pass
+
+
+def get_scenario(name: str) -> Scenario:
+    _load_all()
+    if name not in SCENARIOS:
+        raise ConfigError(f"no scenario '{name}'; scenarios: {', '.join(sorted(SCENARIOS))}")
+    return SCENARIOS[name]
+
+
+def parse_sets(scenario: Scenario, sets: Sequence[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` strings to a full parameter dict (defaults filled in)."""
+    params = scenario.defaults()
+    for item in sets:
+        if "=" not in item:
+            raise ConfigError(f"--set expects KEY=VALUE, got '{item}'")
+        key, _, value = item.partition("=")
+        key = key.strip()
+        params[key] = scenario.param(key).parse(value.strip())
+    return params
+
+
+def cycle_stats(times_s: Sequence[float]) -> dict[str, float]:
+    if len(times_s) == 0:
+        return {"median": 0.0, "p99": 0.0, "p999": 0.0, "max": 0.0}
+    us = np.asarray(times_s) * 1e6
+    return {"median": float(np.median(us)), "p99": float(np.percentile(us, 99)),
+            "p999": float(np.percentile(us, 99.9)), "max": float(us.max())}
+
+
+def run_scenario(name: str, params: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Run a scenario with a (partial) parameter dict; returns the report."""
+    sc = get_scenario(name)
+    full = sc.defaults()
+    for k, v in (params or {}).items():
+        p = sc.param(k)
+        if p.kind in (int, float):
+            v = p.kind(v)
+        p.check(v)
+        full[k] = v
+    t0 = time.perf_counter()
+    out = sc.run(full)
+    wall = time.perf_counter() - t0
+    report: dict[str, Any] = {
+        "scenario": name,
+        "success": bool(out.success),
+        "params": full,
+        "metrics": out.metrics,
+        "trace": out.trace,
+        "controller": {"cycles": len(out.cycle_times_s), "cycle_us": cycle_stats(out.cycle_times_s),
+                       "qp_failures": int(out.qp_failures)},
+        "sim_time_s": float(out.sim_time_s),
+        "wall_time_s": wall,
+    }
+    report.update(out.extra)
+    return report

@@ -1,0 +1,1 @@
+"""Plants: the kinematic plant with virtual springs, the MuJoCo plant, scenarios."""
