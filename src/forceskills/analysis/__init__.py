@@ -1,0 +1,1 @@
+"""Analysis tools: admittance parameter selection (Appendix A), reports and campaigns."""
