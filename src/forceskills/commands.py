@@ -14,3 +14,7 @@ REGISTRARS.append(_register_tune_admittance)
 from forceskills.scenarios.cli import register as _register_scenarios  # noqa: E402
 
 REGISTRARS.append(_register_scenarios)
+
+from forceskills.analysis.bench import register as _register_bench  # noqa: E402
+
+REGISTRARS.append(_register_bench)

@@ -156,6 +156,8 @@ class ReactiveForceController:
         self._seed_v = np.zeros(m)
         self._seed_a = np.zeros(m)
         self.contact_force = np.full(m, np.nan)
+        self._mu = np.zeros(m)
+        self._tgt = np.zeros(m)
         self.cycles = 0
         self.failures = 0
         self.result = StepResult(q_next=np.zeros(n), v_next=np.zeros(n), u=np.zeros(n),
@@ -193,6 +195,7 @@ class ReactiveForceController:
             self.admittance.configure(i, None, None)
         self._fmin_active[i] = False
         self._force_axes = [k for k in range(self.m) if self.commands[k].force_bound is not None]
+        self._angular_p = self._angular & ~self._velocity_mode
 
     def _refresh_commands(self) -> None:
         """Apply commands that changed since the last cycle; capture hold targets."""
@@ -236,7 +239,13 @@ class ReactiveForceController:
         res = self.result
         res.ok, res.reason, res.infeasible_group, res.stage2_ok, res.slack_max = True, "", "", True, 0.0
         self.cycles += 1
-        mu = np.zeros(self.m) if wrench is None else np.nan_to_num(np.asarray(wrench, dtype=float))
+        mu = self._mu
+        if wrench is None:
+            mu[:] = 0.0
+        else:
+            mu[:] = wrench
+            if not np.isfinite(mu).all():  # unknown components carry no force
+                mu[~np.isfinite(mu)] = 0.0
         # joint bounds (5)-(7): always available, also for the fallback
         joint_acceleration_bounds(q, v, self.robot.q_min, self.robot.q_max, self.robot.v_max,
                                   self.robot.a_max, ts, self._lo, self._hi)
@@ -250,8 +259,9 @@ class ReactiveForceController:
         # available, and re-seeding it from the achieved one feeds the QP's
         # intra-cycle approximation back into the plan: a limit cycle)
         self._seed_a[:] = self.generator.a_next
-        tgt = self._target.copy()
-        ang = self._angular & ~self._velocity_mode
+        tgt = self._tgt
+        tgt[:] = self._target
+        ang = self._angular_p
         if ang.any():  # unwrap angular position targets to the nearest turn
             d = tgt[ang] - self.x[ang]
             tgt[ang] = self.x[ang] + np.arctan2(np.sin(d), np.cos(d))

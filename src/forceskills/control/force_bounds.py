@@ -42,6 +42,7 @@ uncertainty.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -68,8 +69,10 @@ def phi_min(F: float, Fdot: float, f_min: float, fdd_max: float) -> float:
     return -F + Fdot * Fdot / (2.0 * fdd_max) + f_min
 
 
+@functools.lru_cache(maxsize=64)
 def vertices(bound: ForceBound) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Corners of the uncertainty box: (K, ΔF, v_F on F, v_F on Ḟ), 16 each."""
+    """Corners of the uncertainty box: (K, ΔF, v_F on F, v_F on Ḟ), 16 each
+    (cached per bound: computed once per skill, not per cycle; read-only)."""
     ks, dfs, v1s, v2s = [], [], [], []
     e1, e2 = bound.model_error
     for K in (bound.k_min, bound.k_max):
@@ -80,7 +83,10 @@ def vertices(bound: ForceBound) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.
                     dfs.append(dF)
                     v1s.append(v1)
                     v2s.append(v2)
-    return np.array(ks), np.array(dfs), np.array(v1s), np.array(v2s)
+    out = (np.array(ks), np.array(dfs), np.array(v1s), np.array(v2s))
+    for a in out:
+        a.setflags(write=False)
+    return out
 
 
 def reachable_vertices(F: float, xi_dot: float, xi_ddot: float, ts: float,

@@ -25,13 +25,10 @@ import numpy as np
 
 
 def _max_next_velocity(dist: np.ndarray, brake: np.ndarray, ts: float) -> np.ndarray:
-    """Largest next velocity w with dist' + ½Ts·w + max(w,0)²/(2·brake) ≤ 0 ... i.e.
-    ½·Ts·w + max(w, 0)²/(2·brake) ≤ dist (dist = q_max − q − ½Ts·q̇)."""
-    pos = dist >= 0
-    out = np.empty_like(dist)
-    out[pos] = brake[pos] * (-0.5 * ts + np.sqrt(0.25 * ts * ts + 2.0 * dist[pos] / brake[pos]))
-    out[~pos] = 2.0 * dist[~pos] / ts
-    return out
+    """Largest next velocity w with ½·Ts·w + max(w, 0)²/(2·brake) ≤ dist
+    (dist = q_max − q − ½·Ts·q̇): the positive root where dist ≥ 0, else 2·dist/Ts."""
+    root = brake * (np.sqrt(0.25 * ts * ts + 2.0 * np.maximum(dist, 0.0) / brake) - 0.5 * ts)
+    return np.where(dist >= 0.0, root, 2.0 * dist / ts)
 
 
 def joint_acceleration_bounds(

@@ -53,6 +53,9 @@ class _Workspace:
         self.model = None
 
 
+_EMPTY = np.zeros(0)
+
+
 class TwoStageQP:
     """Stage 1 (tracking) and stage 2 (null space) for ``n`` joints."""
 
@@ -60,6 +63,13 @@ class TwoStageQP:
         self.n = n
         self._ws1 = _Workspace()
         self._ws2 = _Workspace()
+        self._senses: dict[int, np.ndarray] = {}
+
+    def _sense(self, k: int) -> np.ndarray:
+        s = self._senses.get(k)
+        if s is None:
+            s = self._senses[k] = np.zeros(k, dtype=np.int32)
+        return s
 
     def reset(self) -> None:
         self._ws1.reset()
@@ -73,7 +83,16 @@ class TwoStageQP:
         ``soft`` is a boolean per row of G; each soft row gets its own slack.
         Returns (u, ε, result)."""
         n = self.n
-        ns = int(soft.sum())
+        ns = int(soft.sum()) if soft.size else 0
+        if ns == 0:  # no slacks: the problem as it stands
+            bu = np.concatenate([hi, h])
+            bl = np.concatenate([lo, np.full(G.shape[0], -_INF)]) if G.shape[0] else lo
+            sense = self._sense(n + G.shape[0])
+            z, flag, it = self._ws1.solve(H, f, G, bu, bl, sense, key)
+            ok = flag in EXIT_OK and bool(np.all(np.isfinite(z)))
+            if not ok:
+                self._ws1.reset()
+            return z, _EMPTY, QPResult(ok, flag, it)
         nz = n + ns
         Hz = np.zeros((nz, nz))
         Hz[:n, :n] = H

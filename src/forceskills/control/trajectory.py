@@ -28,6 +28,10 @@ class TrajectoryGenerator:
         self._inp.synchronization = Synchronization.No
         self._interfaces = [ControlInterface.Position] * m
         self._inp.per_dof_control_interface = list(self._interfaces)
+        self._vmode = np.zeros(m, dtype=bool)
+        self._zeros = np.zeros(m)
+        self._tp = np.zeros(m)
+        self._tv = np.zeros(m)
         self.x_next = np.zeros(m)
         self.v_next = np.zeros(m)
         self.a_next = np.zeros(m)
@@ -51,24 +55,24 @@ class TrajectoryGenerator:
         seed, decelerating at a_max) when Ruckig rejects the input.
         """
         inp = self._inp
-        changed = False
-        for i in range(self.m):
-            ci = ControlInterface.Velocity if velocity_mode[i] else ControlInterface.Position
-            if ci != self._interfaces[i]:
-                self._interfaces[i] = ci
-                changed = True
-        if changed:
+        if not np.array_equal(velocity_mode, self._vmode):
+            self._vmode[:] = velocity_mode
+            self._interfaces = [ControlInterface.Velocity if vm else ControlInterface.Position
+                                for vm in velocity_mode]
             inp.per_dof_control_interface = list(self._interfaces)
         # Ruckig wants current velocities/accelerations that respect the limits
         # only for position targets; it brakes on its own otherwise.
         inp.current_position = x
         inp.current_velocity = v
         inp.current_acceleration = np.clip(a, -a_max, a_max)
-        tp = np.where(velocity_mode, 0.0, target)
-        tv = np.where(velocity_mode, np.clip(target, -v_max, v_max), 0.0)
+        tp, tv = self._tp, self._tv
+        np.copyto(tp, target)
+        tp[velocity_mode] = 0.0
+        np.clip(target, -v_max, v_max, out=tv)
+        tv[~velocity_mode] = 0.0
         inp.target_position = tp
         inp.target_velocity = tv
-        inp.target_acceleration = np.zeros(self.m)
+        inp.target_acceleration = self._zeros
         inp.max_velocity = v_max
         inp.max_acceleration = a_max
         inp.max_jerk = j_max

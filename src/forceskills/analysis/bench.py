@@ -1,0 +1,237 @@
+"""``forceskills bench``: timing figures (a benchmark, never a test).
+
+* ``single_arm``: one full controller cycle on the YuMi's right arm (7 joints,
+  6 task variables, joint limits, one robust force bound active), driven on
+  the kinematic plant against a spring surface;
+* ``dual_arm``: one full cycle of the dual-arm relative task (14 joints,
+  6 components of the right TCP relative to the left one, joint limits),
+  tracking a moving relative target;
+* ``mink_single_arm``: ``mink.solve_ik`` with one frame task, configuration
+  and velocity limits, on the same right-arm model (the YuMi MJCF with the
+  left arm and the fingers removed), in the same run;
+* ``ratio_dual_arm_to_mink``: dual-arm median over mink median.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import math
+import platform
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from forceskills.scenarios.registry import cycle_stats
+
+
+def _timed(n: int, warmup: int, body: Callable[[], None]) -> dict[str, Any]:
+    for _ in range(warmup):
+        body()
+    times = np.empty(n)
+    gc_was = gc.isenabled()
+    gc.disable()
+    try:
+        for k in range(n):
+            t0 = time.perf_counter()
+            body()
+            times[k] = time.perf_counter() - t0
+    finally:
+        if gc_was:
+            gc.enable()
+    return {"cycle_us": cycle_stats(times), "cycles": n}
+
+
+def bench_single_arm(n: int) -> dict[str, Any]:
+    from forceskills.control import AxisCommand, ForceBound, Limits, Mode, ReactiveForceController
+    from forceskills.scenarios.controller_scenarios import START_POSE, _right_arm_start
+    from forceskills.sim.kinematic import KinematicCell, SpringContact
+
+    robot, task, q0 = _right_arm_start()
+    ctrl = ReactiveForceController(robot, [task])
+    z = ctrl.axis("tcp.z")
+    fb = ForceBound(0.2, 0.5, 1300.0, 1600.0, direction=-1, gamma=0.05, noise=0.03)
+    ctrl.set_command(z, AxisCommand(Mode.V, -0.004, force_bound=fb, limits=Limits(0.05, 0.5, 10.0)))
+    cell = KinematicCell(ctrl, q0, contacts=[SpringContact(z, START_POSE[2] - 1e-3, 1450.0, direction=-1)],
+                         force_noise=0.01, noise_bound=0.03)
+
+    def body() -> None:
+        q, v, mu = cell.read()
+        res = ctrl.step(q, v, mu)
+        cell.write(res.q_next, res.v_next)
+
+    # time only the controller: read/write of the kinematic plant are outside
+    out = _timed_controller(cell, ctrl, n)
+    out["joints"], out["task_variables"], out["force_bounds"] = robot.nq, ctrl.m, 1
+    return out
+
+
+def _timed_controller(cell: Any, ctrl: Any, n: int, warmup: int = 200,
+                      before: Callable[[int], None] | None = None) -> dict[str, Any]:
+    for k in range(warmup):
+        if before is not None:
+            before(k)
+        q, v, mu = cell.read()
+        res = ctrl.step(q, v, mu)
+        cell.write(res.q_next, res.v_next)
+    times = np.empty(n)
+    fails = 0
+    gc_was = gc.isenabled()
+    gc.disable()
+    try:
+        for k in range(n):
+            if before is not None:
+                before(warmup + k)
+            q, v, mu = cell.read()
+            t0 = time.perf_counter()
+            res = ctrl.step(q, v, mu)
+            times[k] = time.perf_counter() - t0
+            fails += not res.ok
+            cell.write(res.q_next, res.v_next)
+    finally:
+        if gc_was:
+            gc.enable()
+    return {"cycle_us": cycle_stats(times), "cycles": n, "qp_failures": fails}
+
+
+def bench_dual_arm(n: int) -> dict[str, Any]:
+    from forceskills.control import AxisCommand, Mode, ReactiveForceController
+    from forceskills.robots.ik import solve_ik
+    from forceskills.robots.loader import load_robot
+    from forceskills.sim.kinematic import KinematicCell
+    from forceskills.tasks.pose import COMPONENTS, PoseTask
+
+    robot = load_robot("yumi")
+    rel = PoseTask(robot, "tcp_right", "tcp_left", COMPONENTS, name="rel")
+    # start: left TCP at (0.4, 0.15, 0.2) pointing down, right TCP 5 cm to its right, facing it
+    left = PoseTask(robot, "tcp_left", None, COMPONENTS)
+    right = PoseTask(robot, "tcp_right", None, COMPONENTS)
+    q = np.zeros(14)
+    q[:7] = [-0.5, -1.2, 1.0, 0.3, 0.0, 0.8, 0.0]
+    q[7:] = [0.5, -1.2, -1.0, 0.3, 0.0, 0.8, 0.0]
+    q = solve_ik(left, np.array([0.40, 0.10, 0.20, math.pi, 0.0, 0.0]), q)
+    q = solve_ik(right, np.array([0.40, -0.10, 0.20, math.pi, 0.0, 0.0]), q)
+    ctrl = ReactiveForceController(robot, [rel])
+    cell = KinematicCell(ctrl, q)
+    ctrl.evaluate_tasks(q, np.zeros(14))
+    x0 = ctrl.x.copy()
+    period = 500
+
+    def before(k: int) -> None:
+        if k % period == 0:  # a new relative target every 2 s: the generator and the QP stay busy
+            s = 1.0 if (k // period) % 2 == 0 else -1.0
+            for i, c in enumerate(COMPONENTS):
+                off = s * (0.03 if i < 3 else 0.1)
+                ctrl.set_command(f"rel.{c}", AxisCommand(Mode.P, float(x0[i] + off)))
+
+    out = _timed_controller(cell, ctrl, n, before=before)
+    out["joints"], out["task_variables"] = robot.nq, ctrl.m
+    return out
+
+
+def right_arm_mjcf_model() -> Any:
+    """The YuMi MJCF with the left arm and the fingers removed: 7 joints."""
+    import mujoco
+
+    from forceskills.robots.loader import DATA_DIR
+
+    spec = mujoco.MjSpec.from_file(str(DATA_DIR / "yumi.xml"))
+    spec.delete(spec.body("yumi_link_1_l"))
+    for name in ("gripper_r_finger", "gripper_r_finger_m"):
+        b = spec.body(name)
+        if b is not None:
+            spec.delete(b)
+    return spec.compile()
+
+
+def bench_mink(n: int) -> dict[str, Any]:
+    try:
+        import mink
+    except ImportError:
+        return {"skipped": "mink is not installed (pip install 'forceskills[bench]')"}
+    model = right_arm_mjcf_model()
+    cfg = mink.Configuration(model)
+    q0 = np.array([1.59687074, 0.08307337, -2.4816213, 0.5296906, -0.0581884, 0.02593536, -0.28135367])
+    cfg.update(q0[: model.nq])
+    task = mink.FrameTask("tcp_right", "site", position_cost=1.0, orientation_cost=1.0)
+    T0 = cfg.get_transform_frame_to_world("tcp_right", "site")
+    task.set_target(T0)
+    vmax = {model.joint(i).name: 3.0 for i in range(model.njnt)}
+    limits = [mink.ConfigurationLimit(model), mink.VelocityLimit(model, vmax)]
+    dt = 0.004
+    k = [0]
+
+    def body() -> None:
+        if k[0] % 500 == 0:  # move the target like the dual-arm benchmark does
+            s = 0.03 if (k[0] // 500) % 2 == 0 else -0.03
+            task.set_target(T0.multiply(mink.SE3.from_translation(np.array([s, s, s]))))
+        k[0] += 1
+        vel = mink.solve_ik(cfg, [task], dt, solver="daqp", limits=limits)
+        cfg.integrate_inplace(vel, dt)
+
+    out = _timed(n, 200, body)
+    out["joints"] = int(model.nq)
+    return out
+
+
+def run_bench(n: int = 5000) -> dict[str, Any]:
+    report: dict[str, Any] = {"machine": {"python": platform.python_version(), "processor": platform.machine()}}
+    print(f"benchmarking {n} cycles each...", flush=True)
+    report["single_arm"] = bench_single_arm(n)
+    print("  single_arm done", flush=True)
+    report["dual_arm"] = bench_dual_arm(n)
+    print("  dual_arm done", flush=True)
+    report["mink_single_arm"] = bench_mink(n)
+    print("  mink_single_arm done", flush=True)
+    if "cycle_us" in report["mink_single_arm"]:
+        report["ratio_dual_arm_to_mink"] = (report["dual_arm"]["cycle_us"]["median"]
+                                            / report["mink_single_arm"]["cycle_us"]["median"])
+    return report
+
+
+def _print(report: dict[str, Any]) -> None:
+    print(f"{'':<18} {'median':>9} {'p99':>9} {'p99.9':>9} {'max':>9}   (us per cycle)")
+    for key in ("single_arm", "dual_arm", "mink_single_arm"):
+        r = report.get(key, {})
+        if "cycle_us" not in r:
+            print(f"{key:<18} {r.get('skipped', 'n/a')}")
+            continue
+        c = r["cycle_us"]
+        print(f"{key:<18} {c['median']:9.1f} {c['p99']:9.1f} {c['p999']:9.1f} {c['max']:9.1f}")
+    if "ratio_dual_arm_to_mink" in report:
+        ratio = report["ratio_dual_arm_to_mink"]
+        print(f"ratio dual_arm / mink median: {ratio:.2f} (target < 1.0: {'met' if ratio < 1 else 'NOT met'})")
+    p999 = report["dual_arm"]["cycle_us"]["p999"]
+    print(f"dual_arm p99.9: {p999:.0f} us (target < 1000 us for a 1 kHz loop: {'met' if p999 < 1000 else 'NOT met'})")
+    for key, val in report.items():
+        if key.startswith("pipette") or key.startswith("campaign"):
+            print(f"{key}: {val}")
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from forceskills.errors import ConfigError
+
+    if args.cycles < 100:
+        raise ConfigError("--cycles must be at least 100")
+    report = run_bench(args.cycles)
+    for extra in EXTRA_BENCHES:
+        report.update(extra(args))
+    _print(report)
+    if args.report:
+        Path(args.report).write_text(json.dumps(report, indent=2))
+        print(f"report written to {args.report}")
+    return 0
+
+
+#: further benchmarks contributed by other modules: each returns report keys
+EXTRA_BENCHES: list[Callable[[argparse.Namespace], dict[str, Any]]] = []
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    b = sub.add_parser("bench", help="timing benchmarks: controller cycle (single and dual arm) against mink")
+    b.add_argument("--cycles", type=int, default=5000, help="timed cycles per benchmark (default 5000)")
+    b.add_argument("--report", metavar="FILE.json", help="write the JSON report")
+    b.set_defaults(func=_cmd_bench)
