@@ -48,6 +48,7 @@ import math
 import numpy as np
 
 from forceskills.control.commands import ForceBound
+from forceskills.control.joint_limits import max_next_rate
 
 #: tightening of the force rows (m/s²), ten times DAQP's primal tolerance, so
 #: that the solved acceleration meets the exact bound rather than the bound
@@ -98,15 +99,6 @@ def reachable_vertices(F: float, xi_dot: float, xi_ddot: float, ts: float,
     return Fn, Fdn, K
 
 
-def _max_rate(c: np.ndarray, cap: np.ndarray, ts: float) -> np.ndarray:
-    """Largest w with ½·Ts·w + max(w, 0)²/(2·cap) ≤ c."""
-    out = np.empty_like(c)
-    pos = c >= 0
-    out[pos] = cap[pos] * (-0.5 * ts + np.sqrt(0.25 * ts * ts + 2.0 * c[pos] / cap[pos]))
-    out[~pos] = 2.0 * c[~pos] / ts
-    return out
-
-
 def robust_acceleration_bounds(F: float, xi_dot: float, ts: float, bound: ForceBound,
                                lower_active: bool = True) -> tuple[float, float]:
     """(a_lo, a_hi): the penetration accelerations ξ̈ for which every vertex v of
@@ -127,7 +119,7 @@ def robust_acceleration_bounds(F: float, xi_dot: float, ts: float, bound: ForceB
     toward = K * max(xi_dot, 0.0) ** 2 / (2.0 * bound.gamma)
     away = K * min(xi_dot, 0.0) ** 2 / (2.0 * bound.gamma)
     over_hi = np.maximum(0.0, Fv + toward - bound.f_max)
-    w_hi = _max_rate(bound.f_max - base + over_hi, cap, ts)
+    w_hi = max_next_rate(bound.f_max - base + over_hi, cap, ts)
     a_hi = max(float(np.min((w_hi - v2 - K * xi_dot) / (K * ts))), -bound.gamma)
     if np.all(over_hi > 0.0):
         # every vertex outside: the true state certainly is; brake at γx (32), (37)
@@ -136,7 +128,7 @@ def robust_acceleration_bounds(F: float, xi_dot: float, ts: float, bound: ForceB
     if not lower_active:
         return -math.inf, a_hi
     over_lo = np.maximum(0.0, bound.f_min - Fv + away)
-    w_lo = -_max_rate(base - bound.f_min + over_lo, cap, ts)
+    w_lo = -max_next_rate(base - bound.f_min + over_lo, cap, ts)
     a_lo = min(float(np.max((w_lo - v2 - K * xi_dot) / (K * ts))), bound.gamma)
     if np.all(over_lo > 0.0):
         a_lo = max(a_lo, bound.gamma)

@@ -24,9 +24,11 @@ from __future__ import annotations
 import numpy as np
 
 
-def _max_next_velocity(dist: np.ndarray, brake: np.ndarray, ts: float) -> np.ndarray:
-    """Largest next velocity w with ½·Ts·w + max(w, 0)²/(2·brake) ≤ dist
-    (dist = q_max − q − ½·Ts·q̇): the positive root where dist ≥ 0, else 2·dist/Ts."""
+def max_next_rate(dist: np.ndarray, brake: np.ndarray, ts: float) -> np.ndarray:
+    """Largest next rate w with ½·Ts·w + max(w, 0)²/(2·brake) ≤ dist: the
+    positive root where dist ≥ 0, else 2·dist/Ts. The one-step viability
+    condition of a double integrator that must stop within ``dist`` braking at
+    ``brake`` (joint limits here, force bounds in ``force_bounds.py``)."""
     root = brake * (np.sqrt(0.25 * ts * ts + 2.0 * np.maximum(dist, 0.0) / brake) - 0.5 * ts)
     return np.where(dist >= 0.0, root, 2.0 * dist / ts)
 
@@ -46,8 +48,8 @@ def joint_acceleration_bounds(
     of (2) satisfies the position, velocity and acceleration limits and can
     still stop before the position limits. Always lo ≤ hi."""
     # position (relative degree 2): next velocity w = v + Ts u
-    w_hi = _max_next_velocity(q_max - q - 0.5 * ts * v, a_max, ts)
-    w_lo = -_max_next_velocity(q - q_min + 0.5 * ts * v, a_max, ts)
+    w_hi = max_next_rate(q_max - q - 0.5 * ts * v, a_max, ts)
+    w_lo = -max_next_rate(q - q_min + 0.5 * ts * v, a_max, ts)
     # velocity (relative degree 1)
     w_hi = np.minimum(w_hi, v_max)
     w_lo = np.maximum(w_lo, -v_max)
