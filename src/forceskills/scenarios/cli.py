@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -30,22 +32,71 @@ def print_summary(report: dict[str, Any]) -> None:
     print(f"  controller: {c['cycles']} cycles, median {cu['median']:.0f} us, p99 {cu['p99']:.0f} us, "
           f"max {cu['max']:.0f} us, qp failures {c['qp_failures']}")
     print(f"  simulated {report['sim_time_s']:.3f} s in {report['wall_time_s']:.2f} s wall")
+    print(f"  result: {'PASS' if report['success'] else 'FAIL'}")
+
+
+class _Progress:
+    """One progress line on stderr, rewritten in place (a plain line per update when not a TTY)."""
+
+    def __init__(self) -> None:
+        self.t0 = time.perf_counter()
+        self.tty = sys.stderr.isatty()
+        self.last = -1.0
+
+    def __call__(self, sim_t: float, total_t: float, state: str) -> None:
+        wall = time.perf_counter() - self.t0
+        if not self.tty and wall - self.last < 2.0:
+            return
+        self.last = wall
+        pct = 100.0 * sim_t / total_t if total_t > 0 else 0.0
+        line = f"  t = {sim_t:7.2f} s ({pct:3.0f}% of max {total_t:g} s)  {state:<26} wall {wall:6.1f} s"
+        print(("\r" + line) if self.tty else line, end="" if self.tty else "\n", file=sys.stderr, flush=True)
+
+    def done(self) -> None:
+        if self.tty:
+            print(file=sys.stderr)
+
+
+def _writable(path: str, flag: str) -> None:
+    parent = Path(path).resolve().parent
+    if not parent.is_dir():
+        raise ConfigError(f"{flag}: directory {parent} does not exist")
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from forceskills.scenarios.registry import get_scenario, parse_sets, run_scenario
+    from forceskills.scenarios.registry import RunOptions, get_scenario, parse_sets, run_scenario
 
     sc = get_scenario(args.name)
     params = parse_sets(sc, args.set or [])
-    if args.report:
-        parent = Path(args.report).resolve().parent
-        if not parent.is_dir():
-            raise ConfigError(f"--report: directory {parent} does not exist")
-    report = run_scenario(args.name, params)
+    for flag in ("report", "plot", "log", "video"):
+        if getattr(args, flag):
+            _writable(getattr(args, flag), f"--{flag}")
+    progress = _Progress()
+    options = RunOptions(progress=progress, video=args.video, viewer=args.viewer)
+    sink: list[Any] = []
+    report = run_scenario(args.name, params, options, outcome_sink=sink)
+    progress.done()
     print_summary(report)
+    out = sink[0]
     if args.report:
         Path(args.report).write_text(json.dumps(report, indent=2, default=float))
         print(f"  report written to {args.report}")
+    if args.log:
+        import numpy as np
+
+        np.savez_compressed(args.log, trace=json.dumps(report["trace"]), **out.series)
+        print(f"  time series written to {args.log} ({', '.join(k for k in out.series)})")
+    if args.plot:
+        from forceskills.analysis.plots import plot_run
+
+        plot = out.extra.get("_plot")
+        if callable(plot):
+            plot(args.plot, report, out)
+        else:
+            plot_run(args.plot, report, out.series, out.lines)
+        print(f"  plot written to {args.plot}")
+    if report.get("video"):
+        print(f"  video: {report['video']}")
     return 0 if report["success"] else 1
 
 
@@ -67,6 +118,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("name", help="scenario name (see `forceskills scenarios`)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="set a scenario parameter")
     r.add_argument("--report", metavar="FILE.json", help="write the JSON report")
+    r.add_argument("--plot", metavar="FILE.png", help="draw the run's time series with the state bands")
+    r.add_argument("--log", metavar="FILE.npz", help="save the time series")
+    r.add_argument("--video", metavar="FILE.mp4", help="render the run offscreen (MuJoCo scenarios)")
+    r.add_argument("--viewer", action="store_true", help="open MuJoCo's viewer (MuJoCo scenarios, needs a display)")
     r.set_defaults(func=_cmd_run)
     s = sub.add_parser("scenarios", help="list every scenario with its keys, units and defaults")
     s.set_defaults(func=_cmd_scenarios)

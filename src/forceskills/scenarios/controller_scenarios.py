@@ -23,7 +23,7 @@ from forceskills.control.commands import Admittance, AxisCommand, ForceBound, Li
 from forceskills.control.controller import ReactiveForceController
 from forceskills.robots.ik import solve_ik
 from forceskills.robots.loader import load_robot
-from forceskills.scenarios.registry import Param, Scenario, ScenarioOutcome, register
+from forceskills.scenarios.registry import Param, RunOptions, Scenario, ScenarioOutcome, register
 from forceskills.sim.kinematic import KinematicCell, SpringContact
 from forceskills.tasks.pose import COMPONENTS, PoseTask
 
@@ -40,11 +40,16 @@ def _right_arm_start() -> tuple[Any, PoseTask, np.ndarray]:
     return robot, task, q0
 
 
-def _run_loop(cell: KinematicCell, ctrl: ReactiveForceController, duration: float, record: Any) -> tuple[list[float], int]:
+def _run_loop(cell: KinematicCell, ctrl: ReactiveForceController, duration: float, record: Any,
+              options: RunOptions | None = None, state: str = "") -> tuple[list[float], int]:
     times: list[float] = []
     steps = int(round(duration / ctrl.ts))
     failures = 0
-    for _ in range(steps):
+    every = max(1, int(round(0.5 / ctrl.ts)))
+    progress = options.progress if options is not None else None
+    for k in range(steps):
+        if progress is not None and k % every == 0:
+            progress(cell.time, duration, state)
         q, v, mu = cell.read()
         t0 = time.perf_counter()
         res = ctrl.step(q, v, mu)
@@ -57,7 +62,7 @@ def _run_loop(cell: KinematicCell, ctrl: ReactiveForceController, duration: floa
 
 
 # ------------------------------------------------------------------ force-bound
-def run_force_bound(p: dict[str, Any]) -> ScenarioOutcome:
+def run_force_bound(p: dict[str, Any], options: RunOptions) -> ScenarioOutcome:
     robot, task, q0 = _right_arm_start()
     ctrl = ReactiveForceController(robot, [task], ts=p["ts"])
     z = ctrl.axis("tcp.z")
@@ -73,12 +78,18 @@ def run_force_bound(p: dict[str, Any]) -> ScenarioOutcome:
     surface = SpringContact(axis=z, x0=START_POSE[2] - gap, stiffness=p["stiffness_N_m"], direction=-1)
     cell = KinematicCell(ctrl, q0, contacts=[surface], force_noise=sigma, noise_bound=box, seed=p["seed"])
     forces: list[float] = []
+    meas: list[float] = []
+    vel: list[float] = []
+    tt: list[float] = []
     trace: list[dict[str, Any]] = [{"t": 0.0, "state": "approach", "reason": "start"}]
     state = {"reached": False, "lost": False, "fmin": math.inf, "fmax": -math.inf}
 
     def record(cell: KinematicCell, ctrl: ReactiveForceController, res: Any) -> None:
         F = float(cell.contact_forces[0])
         forces.append(F)
+        tt.append(cell.time)
+        meas.append(float(ctrl.contact_force[z]))
+        vel.append(float(-ctrl.xdot[z]) * 1000.0)
         if not state["reached"] and F >= p["f_min_N"]:
             state["reached"] = True
             trace.append({"t": cell.time, "state": "bounded", "reason": f"force reached f_min ({F:.3f} N)"})
@@ -89,7 +100,7 @@ def run_force_bound(p: dict[str, Any]) -> ScenarioOutcome:
                 state["lost"] = True
                 trace.append({"t": cell.time, "state": "bounded", "reason": "contact lost"})
 
-    times, failures = _run_loop(cell, ctrl, p["duration_s"], record)
+    times, failures = _run_loop(cell, ctrl, p["duration_s"], record, options, "bounded push")
     reached = bool(state["reached"])
     fmin = state["fmin"] if reached else 0.0
     fmax = state["fmax"] if reached else max(forces, default=0.0)
@@ -100,7 +111,10 @@ def run_force_bound(p: dict[str, Any]) -> ScenarioOutcome:
         "reached_f_min": reached, "final_force_N": forces[-1] if forces else 0.0,
         "noise_box_N": box,
     }
-    return ScenarioOutcome(ok, metrics, trace, times, failures, cell.time)
+    series = {"t": np.array(tt), "force_true_N": np.array(forces), "force_measured_N": np.array(meas),
+              "speed_mm_s": np.array(vel)}
+    lines = [("force_true_N", p["f_min_N"], "f_min"), ("force_true_N", p["f_max_N"], "f_max")]
+    return ScenarioOutcome(ok, metrics, trace, times, failures, cell.time, series=series, lines=lines)
 
 
 register(Scenario(
@@ -125,7 +139,7 @@ register(Scenario(
 
 
 # ----------------------------------------------------------------- joint-limits
-def run_joint_limits(p: dict[str, Any]) -> ScenarioOutcome:
+def run_joint_limits(p: dict[str, Any], options: RunOptions) -> ScenarioOutcome:
     robot, task, q0 = _right_arm_start()
     ctrl = ReactiveForceController(robot, [task], ts=p["ts"])
     # 0.2 m back, 0.2 m right, 0.4 m up and tilted by 69 deg about y: reaching it
@@ -146,7 +160,7 @@ def run_joint_limits(p: dict[str, Any]) -> ScenarioOutcome:
         vr[0] = max(vr[0], float(np.max(np.abs(res.v_next) / robot.v_max)))
         ar[0] = max(ar[0], float(np.max(np.abs(res.u) / robot.a_max)))
 
-    times, failures = _run_loop(cell, ctrl, p["duration_s"], record)
+    times, failures = _run_loop(cell, ctrl, p["duration_s"], record, options, "move")
     at_limit = int(np.sum((cell.q >= robot.q_max - 1e-3) | (cell.q <= robot.q_min + 1e-3)))
     metrics = {
         "max_position_violation_rad": max(0.0, viol[0]),
@@ -175,7 +189,7 @@ register(Scenario(
 
 
 # -------------------------------------------------------------- admittance-1dof
-def run_admittance_1dof(p: dict[str, Any]) -> ScenarioOutcome:
+def run_admittance_1dof(p: dict[str, Any], options: RunOptions) -> ScenarioOutcome:
     robot = load_robot("yumi", joints="right")
     q_full = solve_ik(PoseTask(robot, "tcp_right", None, COMPONENTS), START_POSE, _Q_GUESS)
     one = _one_dof_at(q_full)
@@ -190,11 +204,13 @@ def run_admittance_1dof(p: dict[str, Any]) -> ScenarioOutcome:
                         two_sided=True)
     cell = KinematicCell(ctrl, q0, contacts=[env])
     err: list[float] = []
+    tt: list[float] = []
 
     def record(cell: KinematicCell, ctrl: ReactiveForceController, res: Any) -> None:
         err.append(float(ctrl.x[0] - hole))
+        tt.append(cell.time)
 
-    times, failures = _run_loop(cell, ctrl, p["duration_s"], record)
+    times, failures = _run_loop(cell, ctrl, p["duration_s"], record, options, "compliant")
     e = np.abs(np.array(err))
     n = len(e)
     initial = float(e[: max(1, n // 10)].max())
@@ -205,7 +221,8 @@ def run_admittance_1dof(p: dict[str, Any]) -> ScenarioOutcome:
     metrics = {"stable": stable, "final_amplitude": final, "initial_amplitude": initial, "peak_amplitude": peak,
                "final_amplitude_ratio": final / initial if initial > 0 else 0.0}
     return ScenarioOutcome(stable, metrics, [{"t": 0.0, "state": "compliant", "reason": "start"}], times,
-                           failures, cell.time)
+                           failures, cell.time,
+                           series={"t": np.array(tt), "misalignment_rad": np.array(err)})
 
 
 def _one_dof_at(q_arm: np.ndarray) -> Any:

@@ -67,7 +67,20 @@ class Param:
         return f"{self.key}={self.default}{unit}{rng}{ch}  {self.help}".rstrip()
 
 
-RunFn = Callable[[dict[str, Any]], "ScenarioOutcome"]
+@dataclass
+class RunOptions:
+    """What the user asked of a run beyond its parameters.
+
+    ``progress(sim_t, total_t, state)`` is called a few times per simulated
+    second; ``video``/``viewer`` are honoured by scenarios with a renderer
+    (the MuJoCo ones) and refused with a clear error by the others."""
+
+    progress: Callable[[float, float, str], None] | None = None
+    video: str | None = None
+    viewer: bool = False
+
+
+RunFn = Callable[[dict[str, Any], RunOptions], "ScenarioOutcome"]
 
 
 @dataclass
@@ -81,6 +94,10 @@ class ScenarioOutcome:
     qp_failures: int = 0
     sim_time_s: float = 0.0
     extra: dict[str, Any] = field(default_factory=dict)
+    #: time series for --log and --plot (each a 1-D array over cycles; "t" is time)
+    series: dict[str, np.ndarray] = field(default_factory=dict)
+    #: horizontal reference lines for the plot: (series name, value, label)
+    lines: list[tuple[str, float, str]] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -89,6 +106,8 @@ class Scenario:
     description: str
     params: tuple[Param, ...]
     run: RunFn
+    #: whether the scenario renders (--video, --viewer)
+    renders: bool = False
 
     def param(self, key: str) -> Param:
         for p in self.params:
@@ -148,18 +167,26 @@ def cycle_stats(times_s: Sequence[float]) -> dict[str, float]:
             "p999": float(np.percentile(us, 99.9)), "max": float(us.max())}
 
 
-def run_scenario(name: str, params: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Run a scenario with a (partial) parameter dict; returns the report."""
+def run_scenario(name: str, params: dict[str, Any] | None = None, options: RunOptions | None = None,
+                 outcome_sink: list[ScenarioOutcome] | None = None) -> dict[str, Any]:
+    """Run a scenario with a (partial) parameter dict; returns the report.
+    ``outcome_sink`` receives the raw outcome (time series for --log/--plot)."""
     sc = get_scenario(name)
+    options = options or RunOptions()
+    if (options.video or options.viewer) and not sc.renders:
+        raise ConfigError(f"scenario '{name}' has no renderer: --video and --viewer need a MuJoCo scenario")
     full = sc.defaults()
     for k, v in (params or {}).items():
         p = sc.param(k)
         if p.kind in (int, float):
-            v = p.kind(v)
+            try:
+                v = p.kind(v)
+            except (TypeError, ValueError):
+                raise ConfigError(f"{k}: expected a number, got {v!r}") from None
         p.check(v)
         full[k] = v
     t0 = time.perf_counter()
-    out = sc.run(full)
+    out = sc.run(full, options)
     wall = time.perf_counter() - t0
     report: dict[str, Any] = {
         "scenario": name,
@@ -172,5 +199,7 @@ def run_scenario(name: str, params: dict[str, Any] | None = None) -> dict[str, A
         "sim_time_s": float(out.sim_time_s),
         "wall_time_s": wall,
     }
-    report.update(out.extra)
+    report.update({k: v for k, v in out.extra.items() if not k.startswith("_")})
+    if outcome_sink is not None:
+        outcome_sink.append(out)
     return report

@@ -1,0 +1,57 @@
+"""`forceskills run` / `forceskills scenarios`: exit codes, reports, logs, plots."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from forceskills.cli import main
+
+
+def test_scenarios_lists_keys_units_defaults(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["scenarios"]) == 0
+    out = capsys.readouterr().out
+    for needle in ("force-bound", "joint-limits", "admittance-1dof", "speed_mm_s=5.0 mm/s", "stiffness_N_m=1450.0 N/m"):
+        assert needle in out
+
+
+def test_run_writes_report_log_and_plot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rep, log, png = tmp_path / "r.json", tmp_path / "r.npz", tmp_path / "r.png"
+    code = main(["run", "force-bound", "--set", "duration_s=0.8", "--report", str(rep), "--log", str(log),
+                 "--plot", str(png)])
+    assert code == 0
+    report = json.loads(rep.read_text())
+    assert report["scenario"] == "force-bound" and report["success"] is True
+    assert report["params"]["duration_s"] == 0.8
+    data = np.load(log)
+    assert {"t", "force_true_N", "trace"} <= set(data.files)
+    assert len(data["t"]) == report["controller"]["cycles"]
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "PASS" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["run", "force-bound", "--set", "nope=1"], "valid keys"),
+        (["run", "force-bound", "--set", "speed_mm_s=fast"], "expected a number in mm/s"),
+        (["run", "force-bound", "--set", "speed_mm_s=-3"], "out of range"),
+        (["run", "force-bound", "--set", "f_min_N=0.6"], "f_min < f_max"),
+        (["run", "force-bound", "--set", "speed_mm_s"], "KEY=VALUE"),
+        (["run", "no-such-scenario"], "no scenario"),
+        (["run", "force-bound", "--video", "x.mp4"], "no renderer"),
+        (["run", "force-bound", "--report", "/no/such/dir/r.json"], "does not exist"),
+    ],
+)
+def test_bad_input_exits_2_without_traceback(argv: list[str], needle: str, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err
+
+
+def test_failed_run_exits_1(capsys: pytest.CaptureFixture[str]) -> None:
+    # a damping below K*Ts/2 makes the 1-DoF admittance loop unstable: the scenario fails
+    assert main(["run", "admittance-1dof", "--set", "damping=2.0", "--set", "mass=0.05"]) == 1
