@@ -136,6 +136,8 @@ class PoseTask:
             self.name = f"pose[{rel}]"
         m = len(self.components)
         self.dim = m
+        #: all six components over all joints: no row/column selection per cycle
+        self._full = m == 6 and self._others.size == 0
         # workspace
         self._poseF = np.eye(4)
         self._poseL = np.eye(4)
@@ -218,16 +220,20 @@ class PoseTask:
         dd6[3:] = Tinv @ (dd6[3:] - Tdot @ edot)
         xd6[3:] = edot
         st = self.state
-        rows = self._rows
-        st.x[:] = x6[rows]
-        st.dJdq[:] = dd6[rows]
-        Jr = J6[rows]
-        st.J[:, :] = Jr[:, self.columns]
-        if self._others.size:
-            st.drift[:] = Jr[:, self._others] @ v[self._others]
+        if self._full:
+            st.x[:] = x6
+            st.dJdq[:] = dd6
+            st.xdot[:] = xd6
+            st.J[:, :] = J6
         else:
-            st.drift[:] = 0.0
-        st.xdot[:] = xd6[rows]
+            rows = self._rows
+            st.x[:] = x6[rows]
+            st.dJdq[:] = dd6[rows]
+            st.xdot[:] = xd6[rows]
+            Jr = J6[rows]
+            st.J[:, :] = Jr[:, self.columns]
+            if self._others.size:
+                st.drift[:] = Jr[:, self._others] @ v[self._others]
         st.cos_theta = ct
         st.singular = bool(self._needs_inverse and abs(ct) < SINGULARITY_COS)
         return st
