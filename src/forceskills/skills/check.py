@@ -1,0 +1,48 @@
+"""``forceskills check FILE...``: check task programs before anything moves (section 4.4; issue contract).
+
+Exit code 0 when every file is valid, 2 otherwise. Every error of every file
+is printed as ``FILE:LINE:COL: message`` (on stderr; one ``FILE: ok`` line per
+valid file on stdout); a file with errors does not stop the others, and no
+input makes the checker print a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from forceskills.skills.language import check_file
+
+    status = 0
+    seen: set[str] = set()
+    for path in args.files:
+        diags = check_file(path)
+        if not diags:
+            if not args.quiet:
+                print(f"{path}: ok")
+            continue
+        status = 2
+        for d in diags:
+            line = str(d)
+            if line not in seen:  # an included file's error is reported once
+                seen.add(line)
+                print(line, file=sys.stderr)
+    return status
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Add the ``check`` subcommand to the ``forceskills`` CLI."""
+    p = sub.add_parser(
+        "check",
+        help="check task programs (.task): syntax, units, ranges, states; every error as FILE:LINE:COL",
+        description="Check task programs before anything moves. Exit 0 when every file is valid, 2 otherwise. "
+                    "See docs/language.md.",
+    )
+    p.add_argument("files", nargs="+", metavar="FILE", help="task program files (.task)")
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing for valid files")
+    p.set_defaults(func=_cmd_check)
+
+
+__all__ = ["register"]

@@ -1,0 +1,394 @@
+"""The state-machine executor: runs a program on a cell, one control cycle at a time (Fig. 6; 6.2, 7.2, 8).
+
+Binding (:func:`bind`) maps the program's axis names to the controller's
+(``"z"`` -> ``"rel.z"``), builds every state's AxisCommands and compiles its
+guards into closures over controller indices, so the per-cycle path does no
+name lookups and builds no commands. A program that does not fit the
+controller (an axis it lacks) fails here, before anything moves.
+
+Per cycle (:func:`run`):
+
+1. ``q, q̇, µ = cell.read()``;
+2. if the active state reads task positions/velocities (position guards,
+   MoveTo/Stop completion), ``controller.evaluate_tasks(q, q̇)`` refreshes
+   ``controller.x``/``xdot``; force and time guards need only µ;
+3. the active state's transitions are tested in written order (a ``for``
+   dwell must hold continuously); without an ``until``, the skill's own
+   completion leads to the next state;
+4. on a transition the new state's commands are set on **every** controller
+   axis (unnamed axes hold, P with target None); the controller keeps the
+   joint velocity continuous across mode changes (its trajectory generator is
+   re-seeded from the state of motion, its QP bounds q̈ by the joint limits);
+5. ``controller.step(q, q̇, µ)``, ``cell.write(q_next, q̇_next)``, the
+   ``on_cycle`` hook.
+
+A terminal state ends the run (its commands: Stop on every axis, so a cell
+that keeps stepping decelerates). The trace is a list of
+``{"t", "state", "reason"}`` dicts: the start, every transition with the
+guard that fired (``until |Fz| >= 1 N``, ``timeout 5 s``, ``done``), and the
+end when ``max_time_s`` ran out.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any as AnyType, Callable, Sequence
+
+import numpy as np
+
+from forceskills.control.commands import AxisCommand, Mode
+from forceskills.control.controller import ReactiveForceController, StepResult
+from forceskills.errors import ConfigError
+from forceskills.sim.cell import Cell
+from forceskills.skills.axes import qualify, resolve_axis
+from forceskills.skills.diagnostics import BindError
+from forceskills.skills.guards import Compiled, GuardInputs, compile_condition, needs_kinematics
+from forceskills.skills.program import Pose, Program, State, StateKind
+from forceskills.skills.vocabulary import SkillPlan, Stop, plan_parts
+
+
+class _Ctx:
+    """BindContext over one controller and program."""
+
+    def __init__(self, program: Program, controller: ReactiveForceController) -> None:
+        self.task = program.task
+        self.axis_names = list(controller.axis_names)
+        self._program = program
+        self._poses = {p.name: p for p in program.poses}
+
+    def index(self, axis: str, where: str) -> int:
+        return resolve_axis(axis, self.task, self.axis_names, where)
+
+    def pose(self, name: str) -> Pose:
+        try:
+            return self._poses[name]
+        except KeyError:
+            raise ConfigError(f"undefined pose '{name}'") from None
+
+
+@dataclass
+class _Transition:
+    kind: str
+    test: Compiled
+    target: int  # index into BoundProgram.states
+    reason: str
+    dwell: float
+    since: float = math.nan
+
+
+@dataclass
+class BoundState:
+    """A state compiled against one controller."""
+
+    name: str
+    kind: StateKind
+    index: int
+    plans: list[SkillPlan] = field(default_factory=list)
+    #: static command of every controller axis (holds where unnamed)
+    commands: list[AxisCommand] = field(default_factory=list)
+    transitions: list[_Transition] = field(default_factory=list)
+    #: next state when the skill completes (None: completion is not a way out)
+    on_done: int | None = None
+    needs_kinematics: bool = False
+
+    @property
+    def terminal(self) -> bool:
+        return self.kind is not StateKind.SKILL
+
+
+@dataclass
+class BoundProgram:
+    """A program bound to a controller: compiled states, ready to run."""
+
+    program: Program
+    controller: ReactiveForceController
+    states: list[BoundState]
+    #: P-hold commands, one per axis (shared between states)
+    holds: list[AxisCommand]
+    stops: list[AxisCommand]
+    #: every distinct command, once (equal commands of different states are one object)
+    pool: dict[AxisCommand, AxisCommand] = field(default_factory=dict)
+
+    def refresh(self) -> None:
+        """Give every command a fresh identity (equal values).
+
+        The controller re-applies a command only when it is a different object
+        (a P hold captures the position then). A run starts with fresh objects,
+        so a bound program run again, after the cell moved, holds where the
+        robot is and not where the last run left its targets.
+        """
+        new = {c: replace(c) for c in self.pool}
+
+        def fresh(c: AxisCommand) -> AxisCommand:
+            if c not in new:
+                new[c] = replace(c)
+            return new[c]
+
+        for st in self.states:
+            st.commands = [fresh(c) for c in st.commands]
+        self.holds = [fresh(c) for c in self.holds]
+        self.stops = [fresh(c) for c in self.stops]
+        self.pool = {v: v for v in new.values()}
+
+    def index(self, name: str) -> int:
+        for s in self.states:
+            if s.name == name:
+                return s.index
+        raise KeyError(name)
+
+
+def bind(program: Program, controller: ReactiveForceController) -> BoundProgram:
+    """Compile ``program`` for ``controller``; BindError on an axis (or pose) that does not fit."""
+    ctx = _Ctx(program, controller)
+    names = ctx.axis_names
+    m = len(names)
+    pool: dict[AxisCommand, AxisCommand] = {}
+    hold = AxisCommand(Mode.P, None)
+    holds = [hold] * m
+    stop_plan = Stop().plan(ctx)
+    stops = [pool.setdefault(stop_plan.commands[i], stop_plan.commands[i]) for i in range(m)]
+    index = {s.name: k for k, s in enumerate(program.states)}
+    lin = tuple(names.index(qualify(c, program.task)) for c in ("x", "y", "z")
+                if qualify(c, program.task) in names)
+    ang = tuple(names.index(qualify(c, program.task)) for c in ("phi", "theta", "psi")
+                if qualify(c, program.task) in names)
+
+    def resolve(axis: str) -> int:
+        return ctx.index(axis, "guard")
+
+    bound: list[BoundState] = []
+    for k, s in enumerate(program.states):
+        b = BoundState(s.name, s.kind, k)
+        try:
+            if s.terminal:
+                b.commands = list(stops)
+            else:
+                _bind_state(b, s, program, ctx, holds, index, resolve, lin, ang)
+                # equal commands become one object: an axis whose command does not change
+                # between two states is not touched by the transition (its hold target, its
+                # admittance state and its force-bound state carry over)
+                b.commands = [pool.setdefault(c, c) for c in b.commands]
+        except ConfigError as exc:
+            raise BindError(f"program '{program.name}', state '{s.name}': {exc}") from None
+        bound.append(b)
+    return BoundProgram(program, controller, bound, holds, stops, pool)
+
+
+def _bind_state(b: BoundState, s: State, program: Program, ctx: _Ctx, holds: list[AxisCommand],
+                index: dict[str, int], resolve: Callable[[str], int], lin: tuple[int, ...],
+                ang: tuple[int, ...]) -> None:
+    assert s.skill is not None
+    b.plans = plan_parts(s.skill, ctx)
+    cmds = list(holds)
+    for p in b.plans:
+        for i, c in p.commands.items():
+            cmds[i] = c
+    b.commands = cmds
+    nxt = b.index + 1 if b.index + 1 < len(program.states) else None
+    for t in s.transitions:
+        target = index[t.target] if t.target is not None else nxt
+        if target is None:  # pragma: no cover - rejected by Program validation
+            raise ConfigError("no next state")
+        b.transitions.append(_Transition(t.kind, compile_condition(t.guard, resolve, lin, ang), target,
+                                         t.describe(), t.dwell))
+    completes = s.skill.completes and not s.has_until
+    b.on_done = nxt if completes else None
+    b.needs_kinematics = any(needs_kinematics(t.guard) for t in s.transitions) or (
+        completes and any(p.needs_kinematics and p.done is not None for p in b.plans))
+
+
+@dataclass
+class ExecutionResult:
+    """Outcome of :func:`run`. ``trace``: ``{"t", "state", "reason"}`` per entry;
+    ``failures``: cycles on which the controller fell back to braking
+    (``failure_reasons`` counts them by reason)."""
+
+    success: bool
+    final_state: str
+    trace: list[dict[str, AnyType]]
+    cycles: int
+    failures: int
+    time: float = 0.0
+    failure_reasons: dict[str, int] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, AnyType]:
+        """JSON-ready summary for scenario reports (``trace`` embedded as is)."""
+        return {"success": self.success, "final_state": self.final_state, "cycles": self.cycles,
+                "failures": self.failures, "time": self.time, "failure_reasons": dict(self.failure_reasons),
+                "trace": [dict(e) for e in self.trace]}
+
+
+class CycleInfo:
+    """What the ``on_cycle`` hook sees after every cycle (one object, updated in
+    place; arrays are the cell's and the controller's own: copy to keep)."""
+
+    __slots__ = ("t", "cycle", "state", "q", "v", "mu", "result", "transitioned")
+
+    def __init__(self) -> None:
+        self.t = 0.0
+        self.cycle = 0
+        self.state = ""
+        self.q: np.ndarray = np.zeros(0)
+        self.v: np.ndarray = np.zeros(0)
+        self.mu: np.ndarray = np.zeros(0)
+        self.result: StepResult | None = None
+        #: True on the cycle whose commands are the first of a new state
+        self.transitioned = False
+
+
+class Executor:
+    """Runs one bound program on one cell (``run`` below is the one-call form)."""
+
+    def __init__(self, bound: BoundProgram, cell: Cell,
+                 on_cycle: Callable[[CycleInfo], None] | None = None) -> None:
+        self.bound = bound
+        self.cell = cell
+        self.controller = cell.controller
+        if self.controller is not bound.controller:
+            raise BindError("the program was bound to another controller than the cell's")
+        self.on_cycle = on_cycle
+        self.trace: list[dict[str, AnyType]] = []
+        self.state: BoundState = bound.states[0]
+        self.t_entry = 0.0
+        self.cycles = 0
+        self.failures = 0
+        self.failure_reasons: dict[str, int] = {}
+        c = self.controller
+        self.inputs = GuardInputs(np.zeros(c.m), c.x, c.xdot)
+        self.info = CycleInfo()
+        self.aborted = False
+
+    def _failure_target(self) -> int | None:
+        for s in self.bound.states:
+            if s.kind is StateKind.FAILURE:
+                return s.index
+        return None
+
+    def enter(self, k: int, reason: str, t: float) -> None:
+        """Make state ``k`` active at time ``t``: set every axis's command, run entry actions."""
+        s = self.bound.states[k]
+        self.state = s
+        self.t_entry = t
+        self.trace.append({"t": float(t), "state": s.name, "reason": reason})
+        cmds = s.commands
+        if not s.terminal:
+            dyn: dict[int, AxisCommand] = {}
+            for p in s.plans:
+                if p.enter is None:
+                    continue
+                got = p.enter(self.cell)
+                if isinstance(got, str):
+                    self._entry_failed(k, got, t)
+                    return
+                for i in got:
+                    if any(i in q.commands for q in s.plans if q is not p):
+                        self._entry_failed(k, f"the pose from the cell commands axis "
+                                           f"'{self.controller.axis_names[i]}', which another part "
+                                           "of the state commands", t)
+                        return
+                dyn.update(got)
+            if dyn:
+                cmds = list(cmds)
+                pool = self.bound.pool
+                for i, c in dyn.items():
+                    cmds[i] = pool.setdefault(c, c)
+            for tr in s.transitions:
+                tr.since = math.nan
+        self._set_all(cmds)
+
+    def _entry_failed(self, k: int, msg: str, t: float) -> None:
+        """Entering state ``k`` failed (a pose the cell cannot provide): go to the
+        program's first failure state, or abort the run when there is none."""
+        fk = self._failure_target()
+        if fk is not None:
+            self.enter(fk, msg, t)
+            return
+        self._set_all(self.bound.stops)
+        self.trace.append({"t": float(t), "state": self.state.name, "reason": msg})
+        self.aborted = True
+
+    def _set_all(self, cmds: Sequence[AxisCommand]) -> None:
+        set_command = self.controller.set_command
+        for i, c in enumerate(cmds):
+            set_command(i, c)
+
+    def _check(self, t: float) -> tuple[int, str] | None:
+        """The transition that fires this cycle, as (target, reason), or None."""
+        s = self.state
+        inp = self.inputs
+        inp.t = t - self.t_entry
+        for tr in s.transitions:
+            if tr.test(inp):
+                if tr.dwell <= 0.0:
+                    return tr.target, tr.reason
+                if math.isnan(tr.since):
+                    tr.since = t
+                if t - tr.since >= tr.dwell - 1e-12:
+                    return tr.target, tr.reason
+            else:
+                tr.since = math.nan
+        if s.on_done is not None:
+            for p in s.plans:
+                if p.done is not None and not p.done(self.cell, inp):
+                    return None
+            return s.on_done, "done"
+        return None
+
+    def run(self, max_time_s: float) -> ExecutionResult:
+        if not (max_time_s > 0 and math.isfinite(max_time_s)):
+            raise ConfigError(f"max_time_s must be positive and finite, got {max_time_s}")
+        cell, c = self.cell, self.controller
+        t0 = float(cell.time)
+        self.bound.refresh()
+        self.enter(0, "start", t0)
+        info = self.info
+        inputs = self.inputs
+        while not (self.state.terminal or self.aborted):
+            q, v, mu = cell.read()
+            t = float(cell.time)
+            if t - t0 >= max_time_s - 1e-12:
+                self.trace.append({"t": t, "state": self.state.name, "reason": f"max_time {max_time_s:g} s"})
+                break
+            inputs.mu = mu
+            s = self.state
+            if s.needs_kinematics:
+                c.evaluate_tasks(q, v)
+            fired = self._check(t)
+            info.transitioned = False
+            if fired is not None:
+                self.enter(fired[0], fired[1], t)
+                info.transitioned = True
+                if self.state.terminal or self.aborted:
+                    break
+            res = c.step(q, v, mu)
+            self.cycles += 1
+            if not res.ok:
+                self.failures += 1
+                self.failure_reasons[res.reason] = self.failure_reasons.get(res.reason, 0) + 1
+            cell.write(res.q_next, res.v_next)
+            if self.on_cycle is not None:
+                info.t, info.cycle, info.state = t, self.cycles, self.state.name
+                info.q, info.v, info.mu, info.result = q, v, mu, res
+                self.on_cycle(info)
+        final = self.state
+        return ExecutionResult(
+            success=final.kind is StateKind.SUCCESS and not self.aborted,
+            final_state=final.name,
+            trace=self.trace,
+            cycles=self.cycles,
+            failures=self.failures,
+            time=float(cell.time) - t0,
+            failure_reasons=dict(self.failure_reasons),
+        )
+
+
+def run(program: Program | BoundProgram, cell: Cell, max_time_s: float,
+        on_cycle: Callable[[CycleInfo], None] | None = None) -> ExecutionResult:
+    """Run ``program`` on ``cell`` until a terminal state or ``max_time_s`` (simulated
+    seconds, cell time). ``on_cycle(info)`` is called after every cycle."""
+    bound = program if isinstance(program, BoundProgram) else bind(program, cell.controller)
+    return Executor(bound, cell, on_cycle).run(max_time_s)
+
+
+__all__ = ["BoundProgram", "BoundState", "CycleInfo", "ExecutionResult", "Executor", "bind", "run"]

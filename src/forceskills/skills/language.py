@@ -1,0 +1,85 @@
+"""Entry points of the task-level language: ``.task`` text or files -> :class:`Program` (section 4.4).
+
+* :func:`parse_program` / :func:`load_program` return a validated Program or
+  raise :class:`~forceskills.skills.diagnostics.ProgramError` whose
+  ``errors`` list every located diagnostic;
+* :func:`check_file` never raises: it returns the diagnostics (empty when
+  the file is valid), turning even an internal error into a located message.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from forceskills.skills.checker import Checker
+from forceskills.skills.diagnostics import Diagnostic, ProgramError
+from forceskills.skills.program import Program
+
+SUFFIX = ".task"
+
+
+def _sorted(diags: list[Diagnostic], main: str) -> list[Diagnostic]:
+    seen: set[Diagnostic] = set()
+    out = []
+    for d in sorted(diags, key=lambda d: (d.file != main, d.file or "", d.line, d.col)):
+        if d not in seen:
+            seen.add(d)
+            out.append(d)
+    return out
+
+
+def parse_program(text: str, filename: str = "<string>") -> Program:
+    """Check and build the program in ``text`` (includes resolved relative to ``filename``)."""
+    ch = Checker(filename)
+    prog = ch.check_text(text)
+    if ch.errors or prog is None:
+        raise ProgramError(_sorted(ch.errors, filename) or [Diagnostic(filename, 1, 1, "invalid program")])
+    return prog
+
+
+def _read(path: str) -> str | Diagnostic:
+    if not path.endswith(SUFFIX):
+        return Diagnostic(path, 1, 1, f"task programs are files ending in {SUFFIX}")
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return fh.read()
+    except UnicodeDecodeError as exc:
+        return Diagnostic(path, 1, 1, f"cannot read file: not UTF-8 text ({exc.reason})")
+    except OSError as exc:
+        return Diagnostic(path, 1, 1, f"cannot read file: {exc.strerror or exc}")
+
+
+def load_program(path: str | os.PathLike[str]) -> Program:
+    """Read, check and build the program in a ``.task`` file."""
+    p = os.fspath(path)
+    text = _read(p)
+    if isinstance(text, Diagnostic):
+        raise ProgramError([text])
+    return parse_program(text, p)
+
+
+def check_file(path: str | os.PathLike[str]) -> list[Diagnostic]:
+    """Every error of one file (and of what it includes); [] when valid. Never raises."""
+    p = os.fspath(path)
+    try:
+        text = _read(p)
+        if isinstance(text, Diagnostic):
+            return [text]
+        ch = Checker(p)
+        ch.check_text(text)
+        return _sorted(ch.errors, p)
+    except RecursionError:
+        return [Diagnostic(p, 1, 1, "program too deeply nested to check")]
+    except Exception as exc:  # noqa: BLE001 - the checker must never print a traceback
+        return [Diagnostic(p, 1, 1, f"internal error of the checker ({type(exc).__name__}: {exc}); "
+                           "please report it")]
+
+
+def shipped_examples() -> list[Path]:
+    """The shipped ``examples/*.task`` programs of a source checkout (empty when not found)."""
+    root = Path(__file__).resolve().parents[3] / "examples"
+    return sorted(root.glob(f"*{SUFFIX}")) if root.is_dir() else []
+
+
+__all__ = ["SUFFIX", "check_file", "load_program", "parse_program", "shipped_examples"]

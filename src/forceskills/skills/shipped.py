@@ -1,0 +1,192 @@
+"""The shipped programs built with the Python API: twins of ``examples/*.task`` (sections 6.2, 7.2, 8).
+
+Each function returns the :class:`~forceskills.skills.program.Program` that the
+corresponding ``.task`` file parses to; ``tests/test_language_equivalence.py``
+asserts the equality. Values go through :func:`~forceskills.skills.units.si`,
+the conversion the parser uses, so the floats are identical.
+
+Paper parameters: insertion (6.3) ż_trg = 75 mm/s, M = 0.2 kg,
+M_rot = 0.1 kg·m²/rad, D = 15 N·s/m, D_rot = 15 N·m·s/rad, F_z^up = 1 N,
+F_z^down = 0.5 N; cap (7.3) ż_trg = 1 mm/s, M = 0.5 kg, M_rot = 0.2 kg·m²/rad,
+D = 40 N·s/m, D_rot = 50 N·m·s/rad, switch at 0.5 N, F ∈ [0.2, 0.5] N,
+K ∈ [1300, 1600] N/m, ψ̇_trg = 0.1 rad/s, |τ_z^thr| = 0.05 N·m.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from forceskills.skills.guards import Fz, Tz, time_in_state
+from forceskills.skills.program import Failure, If, Pose, Program, State, Success, Timeout, Until
+from forceskills.skills.units import si
+from forceskills.skills.vocabulary import (
+    CloseGripper,
+    Compliant,
+    ForceBounded,
+    MoveAlong,
+    MoveTo,
+    OpenGripper,
+    RotateAbout,
+    Skill,
+    Stop,
+)
+
+
+@dataclass(frozen=True)
+class InsertionParams:
+    """``params ins`` of plunger_insertion.task (section 6.3)."""
+
+    v_approach: float = si(50, "mm/s")
+    speed: float = si(75, "mm/s")
+    M: float = si(0.2, "kg")
+    M_rot: float = si(0.1, "kgm2/rad")
+    D: float = si(15, "Ns/m")
+    D_rot: float = si(15, "Nms/rad")
+    f_up: float = si(1, "N")
+    f_down: float = si(0.5, "N")
+    settle: float = si(0.2, "s")
+
+
+@dataclass(frozen=True)
+class CapParams:
+    """``params cap`` of cap_rotation.task (section 7.3)."""
+
+    v_approach: float = si(50, "mm/s")
+    speed: float = si(1, "mm/s")
+    M: float = si(0.5, "kg")
+    M_rot: float = si(0.2, "kgm2/rad")
+    D: float = si(40, "Ns/m")
+    D_rot: float = si(50, "Nms/rad")
+    f_switch: float = si(0.5, "N")
+    F_min: float = si(0.2, "N")
+    F_max: float = si(0.5, "N")
+    K_min: float = si(1300, "N/m")
+    K_max: float = si(1600, "N/m")
+    screw_speed: float = si(0.1, "rad/s")
+    tau_thr: float = si(0.05, "Nm")
+
+
+INS = InsertionParams()
+CAP = CapParams()
+
+APPR_INS = Pose("appr_ins", {"x": si(0, "mm"), "y": si(0, "mm"), "z": si(-30, "mm"), "phi": si(0, "deg"),
+                             "theta": si(0, "deg")}, from_cell=True)
+APPR_CAP = Pose("appr_cap", {"x": si(0, "mm"), "y": si(0, "mm"), "z": si(-5, "mm"), "phi": si(0, "deg"),
+                             "theta": si(0, "deg"), "psi": si(0, "deg")}, from_cell=True)
+
+
+# ------------------------------------------------------------- insertion
+def ins_compliance(p: InsertionParams = INS) -> Skill:
+    """A on (x, y, phi, theta) with the insertion's admittance (6.2 step 2)."""
+    return Compliant(("x", "y", "phi", "theta"), mass=p.M, damping=p.D, mass_rot=p.M_rot, damping_rot=p.D_rot)
+
+
+def compliant_insertion(p: InsertionParams = INS) -> Skill:
+    """z V at 75 mm/s, (x, y, phi, theta) A: the paper's ``MoveAlongZ [..]-Admittance[..]``."""
+    return MoveAlong("z", p.speed) + ins_compliance(p)
+
+
+def ins_stop(p: InsertionParams = INS) -> Skill:
+    """Stopping motion: z decelerates to 0, (x, y, phi, theta) stay compliant."""
+    return Stop(("z",)) + ins_compliance(p)
+
+
+def insertion_states(p: InsertionParams = INS, names: tuple[str, str, str, str] = (
+        "approach", "insert", "stopping", "release")) -> list[State]:
+    """The four skill states of Fig. 6(a)."""
+    appr, ins, stop, rel = names
+    return [
+        State(appr, MoveTo("appr_ins", v_max=p.v_approach), (Timeout(10, "failed"),)),
+        State(ins, compliant_insertion(p), (Until(abs(Fz) >= p.f_up), Timeout(5, "failed"))),
+        State(stop, ins_stop(p), (If(abs(Fz) < p.f_down, ins), Until(time_in_state >= p.settle))),
+        State(rel, OpenGripper("follower"), (Timeout(3, "failed"),)),
+    ]
+
+
+def plunger_insertion() -> Program:
+    """examples/plunger_insertion.task (section 6.2)."""
+    return Program("plunger_insertion", (*insertion_states(), Success("done"), Failure("failed")),
+                   (APPR_INS,), task="rel")
+
+
+# ----------------------------------------------------------------- cap
+def cap_compliance(p: CapParams = CAP) -> Skill:
+    return Compliant(("x", "y", "phi", "theta"), mass=p.M, damping=p.D, mass_rot=p.M_rot, damping_rot=p.D_rot)
+
+
+def cap_force_bound(p: CapParams = CAP) -> Skill:
+    """z force-bounded in [0.2, 0.5] N for K in [1300, 1600] N/m, pressing along +z (7.2 step 3)."""
+    return ForceBounded("z", p.F_min, p.F_max, p.K_min, p.K_max, direction=+1)
+
+
+def cap_approach(p: CapParams = CAP) -> Skill:
+    """z V at 1 mm/s, (x, y, phi, theta, psi) A (7.2 step 2)."""
+    return MoveAlong("z", p.speed) + Compliant(("x", "y", "phi", "theta", "psi"), mass=p.M, damping=p.D,
+                                               mass_rot=p.M_rot, damping_rot=p.D_rot)
+
+
+def cap_screw(p: CapParams = CAP) -> Skill:
+    """z F, psi V at 0.1 rad/s, (x, y, phi, theta) A (7.2 step 3)."""
+    return cap_force_bound(p) + RotateAbout("psi", p.screw_speed) + cap_compliance(p)
+
+
+def cap_stop(p: CapParams = CAP) -> Skill:
+    """psi decelerates to 0 with the force bound and the compliance kept (7.2 step 4)."""
+    return cap_force_bound(p) + Stop(("psi",)) + cap_compliance(p)
+
+
+def cap_phase_states(p: CapParams = CAP, names: tuple[str, str, str, str] = (
+        "contact", "screw", "stopping", "release")) -> list[State]:
+    """The cap states after the approach (Fig. 6(b) steps 2-5)."""
+    contact, screw, stop, rel = names
+    return [
+        State(contact, cap_approach(p), (Until(abs(Fz) >= p.f_switch), Timeout(60, "failed"))),
+        State(screw, cap_screw(p), (Until(abs(Tz) >= p.tau_thr), Timeout(60, "failed"))),
+        State(stop, cap_stop(p), (Timeout(2, "failed"),)),
+        State(rel, OpenGripper("leader"), (Timeout(3, "failed"),)),
+    ]
+
+
+def cap_rotation() -> Program:
+    """examples/cap_rotation.task (section 7.2)."""
+    states = [State("approach", MoveTo("appr_cap", v_max=CAP.v_approach), (Timeout(10, "failed"),)),
+              *cap_phase_states()]
+    return Program("cap_rotation", (*states, Success("done"), Failure("failed")), (APPR_CAP,), task="rel")
+
+
+# -------------------------------------------------------------- pipette
+RETREAT_SPEED = si(20, "mm/s")
+RETREAT_TIME = si(1, "s")
+V_TRANSFER = si(100, "mm/s")
+V_SLOW = si(20, "mm/s")
+
+
+def pipette() -> Program:
+    """examples/pipette.task (section 8): insertion, release, retreat, cap grasp (pre-grasp, grasp,
+    lift), look-and-move alignment, rotation."""
+    states = [
+        *insertion_states(names=("approach_insertion", "insert", "stop_insertion", "release_plunger")),
+        State("retreat", MoveAlong("z", -RETREAT_SPEED), (Until(time_in_state >= RETREAT_TIME),)),
+        State("to_cap", MoveTo("cap_pregrasp", v_max=V_TRANSFER), (Timeout(20, "failed"),)),
+        State("reach_cap", MoveTo("cap_grasp", v_max=V_SLOW), (Timeout(10, "failed"),)),
+        State("grasp_cap", CloseGripper("follower"), (Timeout(3, "failed"),)),
+        State("lift_cap", MoveTo("cap_lift", v_max=V_SLOW), (Timeout(10, "failed"),)),
+        State("align_cap", MoveTo("cap_aligned", v_max=V_TRANSFER), (Timeout(20, "failed"),)),
+        *cap_phase_states(names=("cap_contact", "screw", "stop_rotation", "release_cap")),
+        Success("done"),
+        Failure("failed"),
+    ]
+    poses = (APPR_INS, *(Pose(n, from_cell=True) for n in ("cap_pregrasp", "cap_grasp", "cap_lift", "cap_aligned")))
+    return Program("pipette", tuple(states), poses, task="rel")
+
+
+#: example file name -> Python-API builder
+SHIPPED = {
+    "plunger_insertion.task": plunger_insertion,
+    "cap_rotation.task": cap_rotation,
+    "pipette.task": pipette,
+}
+
+__all__ = [
+    "CAP", "CapParams", "INS", "InsertionParams", "SHIPPED", "cap_rotation", "pipette", "plunger_insertion",
+]

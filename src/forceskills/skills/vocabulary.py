@@ -1,0 +1,670 @@
+"""The skill vocabulary: per-variable control modes P, V, A, F (section 4.3, Remark 5; section 4.4).
+
+A skill sets, for every task variable (controller *axis*) it names, an
+:class:`~forceskills.control.commands.AxisCommand`: a base mode (P: track a
+position, V: track a velocity), optionally admittance A (13-15) and/or a
+robust force bound F (16-32), with speed/acceleration/jerk limits for the
+trajectory generator. Skills combine into one instruction with ``+`` (the
+task language writes ``-``, as in the paper's
+``MoveAlongZ [+10mm/s]-Admittance[XY]``): each part commands its own axes,
+so modes mix per variable (hybrid force/position control, Remark 5).
+
+Axes an instruction does not name **hold their position** (P mode, target
+``None``: the position at the moment the state is entered).
+
+===================  ==========================================  ======  ==============================
+skill                what it commands                            label   completes when
+===================  ==========================================  ======  ==============================
+``MoveTo``           P on the axes of a named pose               P (PA)  every axis is at its target
+``MoveAlong``        V at a speed on one linear axis             V (VA)  never (needs a guard)
+``RotateAbout``      V at a speed on one angular axis            V (VA)  never (needs a guard)
+``Compliant``        admittance on a zero velocity target        VA      never (needs a guard)
+``ForceBounded``     V (default speed 0) with a force bound      VF/VAF  never (needs a guard)
+``Stop``             V with target 0 (decelerate in the limits)  V       the named axes are at rest
+``OpenGripper``      a gripper command, axes hold                --      the gripper is no longer busy
+``CloseGripper``     a gripper command, axes hold                --      the gripper is no longer busy
+``Wait``             nothing, axes hold                          --      the duration has elapsed
+===================  ==========================================  ======  ==============================
+
+All values are SI (m, rad, m/s, rad/s, N, N·m, kg, kg·m²/rad, N·s/m,
+N·m·s/rad, N/m, s); the task language converts at the edge
+(:mod:`forceskills.skills.units`). Axis names are components of the
+program's primary task (``x y z phi theta psi``) or ``task.comp``; the mapping
+to controller axes happens at bind time (:mod:`forceskills.skills.executor`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Callable, Protocol, Sequence
+
+from forceskills.control.commands import (
+    DEFAULT_ANGULAR_LIMITS,
+    DEFAULT_LINEAR_LIMITS,
+    Admittance,
+    AxisCommand,
+    ForceBound,
+    Limits,
+    Mode,
+)
+from forceskills.errors import ConfigError
+from forceskills.skills.axes import check_axis, is_angular, normalize_axes, qualify
+
+if TYPE_CHECKING:  # pragma: no cover
+    from forceskills.skills.guards import GuardInputs
+    from forceskills.skills.program import Pose
+
+#: MoveTo completion defaults: position and velocity tolerances
+DEFAULT_TOL = 1e-4  # m
+DEFAULT_TOL_ROT = math.pi / 1800.0  # 0.1 deg
+REST_SPEED = 1e-3  # m/s: "at rest" for Stop and MoveTo
+REST_SPEED_ROT = math.pi / 180.0  # 1 deg/s
+
+
+class BindContext(Protocol):
+    """What a skill needs to know of the controller and program when it is bound."""
+
+    task: str
+    axis_names: Sequence[str]
+
+    def index(self, axis: str, where: str) -> int: ...
+
+    def pose(self, name: str) -> "Pose": ...
+
+
+class CellLike(Protocol):
+    def set_gripper(self, name: str, closed: bool) -> None: ...
+
+    def gripper_busy(self, name: str) -> bool: ...
+
+    def named_pose(self, name: str) -> dict[str, float] | None: ...
+
+
+class SkillPlan:
+    """One skill part bound to a controller: its static axis commands, what it
+    does when its state is entered, and its completion test.
+
+    ``enter(cell)`` returns extra (dynamic) commands, or an error message (a
+    pose the cell cannot provide); ``done(cell, inputs)`` is None when the
+    part never completes on its own.
+    """
+
+    __slots__ = ("commands", "enter", "done", "needs_kinematics")
+
+    def __init__(self, commands: dict[int, AxisCommand] | None = None,
+                 enter: Callable[[CellLike], "dict[int, AxisCommand] | str"] | None = None,
+                 done: "Callable[[CellLike, GuardInputs], bool] | None" = None,
+                 needs_kinematics: bool = False) -> None:
+        self.commands = commands or {}
+        self.enter = enter
+        self.done = done
+        self.needs_kinematics = needs_kinematics
+
+
+def _positive(name: str, v: float | None, allow_none: bool = True) -> None:
+    if v is None and allow_none:
+        return
+    if v is None or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+        raise ConfigError(f"{name} must be a positive number, got {v}")
+
+
+def _wrap(a: float) -> float:
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+class Skill:
+    """Base of the skill vocabulary. ``a + b`` composes skills into one
+    :class:`Motion` (per-variable modes in one instruction)."""
+
+    def __add__(self, other: "Skill") -> "Motion":
+        if not isinstance(other, Skill):
+            return NotImplemented
+        return Motion(self.parts() + other.parts())
+
+    def parts(self) -> tuple["Skill", ...]:
+        return (self,)
+
+    @property
+    def axes_named(self) -> tuple[str, ...]:
+        """Program-level axis names this skill commands."""
+        return ()
+
+    @property
+    def completes(self) -> bool:
+        """True when the skill ends on its own (MoveTo, Stop, grippers, Wait)."""
+        return False
+
+    @property
+    def label(self) -> str:
+        """Short mode summary, e.g. ``z:V x:VA``."""
+        return type(self).__name__
+
+    def plan(self, ctx: BindContext) -> SkillPlan:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+@dataclass(frozen=True, kw_only=True)
+class _Limited(Skill):
+    """Trajectory limits per axis kind (``None``: the controller's defaults, 0.25 m/s,
+    1 m/s², 20 m/s³ linear; 1 rad/s, 4 rad/s², 80 rad/s³ angular)."""
+
+    v_max: float | None = None
+    a_max: float | None = None
+    j_max: float | None = None
+    v_max_rot: float | None = None
+    a_max_rot: float | None = None
+    j_max_rot: float | None = None
+
+    def _check_limits(self) -> None:
+        for k in ("v_max", "a_max", "j_max", "v_max_rot", "a_max_rot", "j_max_rot"):
+            _positive(f"{type(self).__name__} {k}", getattr(self, k))
+
+    def _limits_kind_check(self, linear: bool, angular: bool) -> None:
+        name = type(self).__name__
+        if not linear:
+            for k in ("v_max", "a_max", "j_max"):
+                if getattr(self, k) is not None:
+                    raise ConfigError(f"{name}: {k} applies to linear axes, and none is named")
+        if not angular:
+            for k in ("v_max_rot", "a_max_rot", "j_max_rot"):
+                if getattr(self, k) is not None:
+                    raise ConfigError(f"{name}: {k} applies to angular axes, and none is named")
+
+    def limits_for(self, angular: bool, v_floor: float = 0.0) -> Limits | None:
+        """The Limits of one axis kind; ``v_floor`` raises the default v_max to a commanded speed."""
+        if angular:
+            v, a, j, d = self.v_max_rot, self.a_max_rot, self.j_max_rot, DEFAULT_ANGULAR_LIMITS
+        else:
+            v, a, j, d = self.v_max, self.a_max, self.j_max, DEFAULT_LINEAR_LIMITS
+        if v is None and a is None and j is None and v_floor <= d.v_max:
+            return None
+        return Limits(v if v is not None else max(d.v_max, v_floor),
+                      a if a is not None else d.a_max, j if j is not None else d.j_max)
+
+
+@dataclass(frozen=True, kw_only=True)
+class _Compliance(Skill):
+    """Admittance parameters (13): M, D for linear axes, M_rot, D_rot for angular ones."""
+
+    mass: float | None = None
+    damping: float | None = None
+    mass_rot: float | None = None
+    damping_rot: float | None = None
+
+    def _check_admittance(self, linear: bool | None, angular: bool | None, required: bool = False) -> None:
+        """``linear``/``angular``: whether axes of that kind are named (None: unknown yet)."""
+        name = type(self).__name__
+        for k in ("mass", "damping", "mass_rot", "damping_rot"):
+            _positive(f"{name} {k}", getattr(self, k))
+        if (self.mass is None) != (self.damping is None):
+            raise ConfigError(f"{name}: give both mass M and damping D, or neither")
+        if (self.mass_rot is None) != (self.damping_rot is None):
+            raise ConfigError(f"{name}: give both M_rot and D_rot, or neither")
+        if linear is False and self.mass is not None:
+            raise ConfigError(f"{name}: M and D apply to linear axes, and none is named")
+        if angular is False and self.mass_rot is not None:
+            raise ConfigError(f"{name}: M_rot and D_rot apply to angular axes, and none is named")
+        if required:
+            if linear and self.mass is None:
+                raise ConfigError(f"{name} on linear axes needs M and D")
+            if angular and self.mass_rot is None:
+                raise ConfigError(f"{name} on angular axes needs M_rot and D_rot")
+
+    def admittance_for(self, angular: bool) -> Admittance | None:
+        if angular:
+            return None if self.mass_rot is None else Admittance(self.mass_rot, self.damping_rot)  # type: ignore[arg-type]
+        return None if self.mass is None else Admittance(self.mass, self.damping)  # type: ignore[arg-type]
+
+
+# ------------------------------------------------------------------ motion
+@dataclass(frozen=True)
+class MoveTo(_Limited, _Compliance):
+    """P mode to a named pose (section 6.2 "Approach with alignment").
+
+    The pose is declared in the program (literal, or provided by the cell
+    at the moment the state is entered). Completes when every axis of the
+    pose is within ``tol``/``tol_rot`` of its target and at rest. With M, D
+    (and/or M_rot, D_rot) the motion is compliant too (PA).
+    """
+
+    pose: str
+    tol: float = DEFAULT_TOL
+    tol_rot: float = DEFAULT_TOL_ROT
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.pose, str) or not self.pose:
+            raise ConfigError(f"MoveTo needs a pose name, got {self.pose!r}")
+        self._check_limits()
+        self._check_admittance(None, None)
+        _positive("MoveTo tol", self.tol, allow_none=False)
+        _positive("MoveTo tol_rot", self.tol_rot, allow_none=False)
+
+    @property
+    def completes(self) -> bool:
+        return True
+
+    def pose_axes(self, ctx: BindContext) -> tuple[str, ...]:
+        p = ctx.pose(self.pose)
+        return tuple(a for a, _ in p.values) if p.values else ()
+
+    def _commands(self, ctx: BindContext, values: Sequence[tuple[str, float]]
+                  ) -> tuple[dict[int, AxisCommand], list[tuple[int, float, bool]]]:
+        cmds: dict[int, AxisCommand] = {}
+        targets: list[tuple[int, float, bool]] = []
+        for axis, val in values:
+            i = ctx.index(axis, f"pose '{self.pose}'")
+            ang = is_angular(axis)
+            cmds[i] = AxisCommand(Mode.P, float(val), admittance=self.admittance_for(ang),
+                                  limits=self.limits_for(ang))
+            targets.append((i, float(val), ang))
+        return cmds, targets
+
+    def plan(self, ctx: BindContext) -> SkillPlan:
+        pose = ctx.pose(self.pose)
+        targets: list[tuple[int, float, bool]] = []
+        static: dict[int, AxisCommand] = {}
+        if not pose.from_cell:
+            static, targets = self._commands(ctx, pose.values or ())
+        elif pose.values:  # the fallback must fit the controller: check its axes now
+            for a, _ in pose.values:
+                ctx.index(a, f"pose '{self.pose}'")
+        tol, tol_rot = self.tol, self.tol_rot
+
+        def enter(cell: CellLike) -> dict[int, AxisCommand] | str:
+            if not pose.from_cell:
+                return {}
+            got = cell.named_pose(self.pose)
+            if got is None:
+                if not pose.values:
+                    return f"pose '{self.pose}' is not provided by the cell"
+                values: Sequence[tuple[str, float]] = pose.values
+            else:
+                # the cell describes the scene, not the controller: axes the controller
+                # does not have (psi for a 5-dimensional insertion task) are left out
+                names = set(ctx.axis_names)
+                try:
+                    for a, _ in got.items():
+                        check_axis(a)
+                except ConfigError as exc:
+                    return f"pose '{self.pose}' from the cell: {exc}"
+                values = tuple((a, v) for a, v in got.items() if qualify(a, ctx.task) in names)
+                if not values:
+                    return (f"pose '{self.pose}' from the cell names no axis of the controller "
+                            f"({', '.join(got) or 'none'})")
+            try:
+                cmds, tg = self._commands(ctx, values)
+            except ConfigError as exc:
+                return f"pose '{self.pose}' from the cell: {exc}"
+            targets[:] = tg
+            return cmds
+
+        def done(cell: CellLike, s: "GuardInputs") -> bool:
+            x, xd = s.x, s.xdot
+            for i, tgt, ang in targets:
+                if ang:
+                    if abs(_wrap(x[i] - tgt)) > tol_rot or abs(xd[i]) > REST_SPEED_ROT:
+                        return False
+                elif abs(x[i] - tgt) > tol or abs(xd[i]) > REST_SPEED:
+                    return False
+            return True
+
+        return SkillPlan(static, enter, done, needs_kinematics=True)
+
+    @property
+    def label(self) -> str:
+        return f"MoveTo {self.pose}: P{'A' if self.mass is not None or self.mass_rot is not None else ''}"
+
+
+@dataclass(frozen=True)
+class _Along(_Limited, _Compliance):
+    axis: str
+    speed: float
+    _angular: bool = field(default=False, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        name = type(self).__name__
+        check_axis(self.axis)
+        ang = is_angular(self.axis)
+        if ang != self._angular:
+            other = "RotateAbout" if ang else "MoveAlong"
+            kind = "an angular" if ang else "a linear"
+            raise ConfigError(f"{name} on '{self.axis}': it is {kind} axis, use {other}")
+        if not (isinstance(self.speed, (int, float)) and math.isfinite(self.speed)) or self.speed == 0:
+            raise ConfigError(f"{name} speed must be a nonzero number, got {self.speed} (to stop, use Stop)")
+        self._check_limits()
+        self._limits_kind_check(not ang, ang)
+        self._check_admittance(not ang, ang)
+        vmax = self.v_max_rot if ang else self.v_max
+        if vmax is not None and abs(self.speed) > vmax:
+            raise ConfigError(f"{name} speed {abs(self.speed):g} exceeds its v_max {vmax:g}")
+
+    @property
+    def axes_named(self) -> tuple[str, ...]:
+        return (self.axis,)
+
+    def plan(self, ctx: BindContext) -> SkillPlan:
+        i = ctx.index(self.axis, type(self).__name__)
+        ang = self._angular
+        cmd = AxisCommand(Mode.V, float(self.speed), admittance=self.admittance_for(ang),
+                          limits=self.limits_for(ang, abs(self.speed)))
+        return SkillPlan({i: cmd})
+
+    @property
+    def label(self) -> str:
+        return f"{self.axis}:V{'A' if (self.mass_rot if self._angular else self.mass) is not None else ''}"
+
+
+@dataclass(frozen=True)
+class MoveAlong(_Along):
+    """V mode at ``speed`` (m/s, signed) along one linear axis (section 4.4's
+    ``MoveAlongZ [+10mm/s]``; 6.2 "Compliant insertion", 7.2 "Compliant motion")."""
+
+
+@dataclass(frozen=True)
+class RotateAbout(_Along):
+    """V mode at ``speed`` (rad/s, signed) about one angular axis (7.2 "Force
+    constrained rotation": ψ̇ = 0.1 rad/s)."""
+
+    _angular: bool = field(default=True, init=False, repr=False, compare=False)
+
+
+@dataclass(frozen=True)
+class Compliant(_Limited, _Compliance):
+    """Compliant motion skill (Remark 5): admittance (13) on a zero velocity
+    target on each named axis, M/D on linear, M_rot/D_rot on angular axes
+    (6.3: M = 0.2 kg, M_rot = 0.1 kg·m²/rad, D = 15 N·s/m, D_rot = 15 N·m·s/rad)."""
+
+    axes: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "axes", normalize_axes(self.axes))
+        if not self.axes:
+            raise ConfigError("Compliant needs at least one axis")
+        lin = any(not is_angular(a) for a in self.axes)
+        ang = any(is_angular(a) for a in self.axes)
+        self._check_limits()
+        self._limits_kind_check(lin, ang)
+        self._check_admittance(lin, ang, required=True)
+
+    @property
+    def axes_named(self) -> tuple[str, ...]:
+        return self.axes
+
+    def plan(self, ctx: BindContext) -> SkillPlan:
+        cmds: dict[int, AxisCommand] = {}
+        lin_cmd: AxisCommand | None = None
+        ang_cmd: AxisCommand | None = None
+        for a in self.axes:
+            i = ctx.index(a, "Compliant")
+            if is_angular(a):
+                if ang_cmd is None:
+                    ang_cmd = AxisCommand(Mode.V, 0.0, admittance=self.admittance_for(True),
+                                          limits=self.limits_for(True))
+                cmds[i] = ang_cmd
+            else:
+                if lin_cmd is None:
+                    lin_cmd = AxisCommand(Mode.V, 0.0, admittance=self.admittance_for(False),
+                                          limits=self.limits_for(False))
+                cmds[i] = lin_cmd
+        return SkillPlan(cmds)
+
+    @property
+    def label(self) -> str:
+        return " ".join(f"{a}:VA" for a in self.axes)
+
+
+@dataclass(frozen=True)
+class ForceBounded(_Limited, _Compliance):
+    """Force bounding skill (Remark 5): F_min ≤ F ≤ F_max on one axis (29),
+    robust to the stiffness interval [K_min, K_max] (17); 7.2-7.3 use
+    [0.2, 0.5] N and [1300, 1600] N/m along z.
+
+    ``direction`` (±1) is the sign of the motion that presses (contact force
+    F = −direction·µ); the base mode is V at ``speed`` (default 0: the bound
+    alone keeps the contact); M, D add admittance on the axis (VAF).
+    ``gamma``: braking acceleration of (32) (None: the controller's default);
+    ``noise``: half-width of the measurement noise box (18); ``soft``: slack
+    weight ρ of (38-39), None for a hard bound.
+    """
+
+    axis: str
+    f_min: float
+    f_max: float
+    k_min: float
+    k_max: float
+    direction: int = 1
+    speed: float = 0.0
+    gamma: float | None = None
+    noise: float = 0.0
+    soft: float | None = None
+
+    def __post_init__(self) -> None:
+        check_axis(self.axis)
+        ang = is_angular(self.axis)
+        if not (isinstance(self.speed, (int, float)) and math.isfinite(self.speed)):
+            raise ConfigError(f"ForceBounded speed must be finite, got {self.speed}")
+        self._check_limits()
+        self._limits_kind_check(not ang, ang)
+        self._check_admittance(not ang, ang)
+        self.force_bound()  # validates the band, stiffness interval, direction...
+
+    def force_bound(self) -> ForceBound:
+        kw: dict[str, object] = {}
+        if self.gamma is not None:
+            kw["gamma"] = self.gamma
+        return ForceBound(self.f_min, self.f_max, self.k_min, self.k_max, direction=self.direction,
+                          noise=self.noise, soft=self.soft, **kw)  # type: ignore[arg-type]
+
+    @property
+    def axes_named(self) -> tuple[str, ...]:
+        return (self.axis,)
+
+    def plan(self, ctx: BindContext) -> SkillPlan:
+        i = ctx.index(self.axis, "ForceBounded")
+        ang = is_angular(self.axis)
+        cmd = AxisCommand(Mode.V, float(self.speed), admittance=self.admittance_for(ang),
+                          force_bound=self.force_bound(), limits=self.limits_for(ang, abs(self.speed)))
+        return SkillPlan({i: cmd})
+
+    @property
+    def label(self) -> str:
+        return f"{self.axis}:V{'A' if self.admittance_for(is_angular(self.axis)) else ''}F"
+
+
+@dataclass(frozen=True)
+class Stop(_Limited):
+    """Stopping motion (6.2 step 3, 7.2 step 4): V mode with target 0 on the
+    named axes, decelerating within the limits; with no axes, on every axis
+    the instruction does not command otherwise (every controller axis when
+    alone). Completes when those axes are at rest (|ẋ| ≤ 1 mm/s, 1 deg/s)."""
+
+    axes: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "axes", normalize_axes(self.axes) if self.axes else ())
+        self._check_limits()
+        if self.axes:
+            self._limits_kind_check(any(not is_angular(a) for a in self.axes),
+                                    any(is_angular(a) for a in self.axes))
+
+    @property
+    def axes_named(self) -> tuple[str, ...]:
+        return self.axes
+
+    @property
+    def completes(self) -> bool:
+        return True
+
+    def plan_indices(self, ctx: BindContext, indices: Sequence[int]) -> SkillPlan:
+        lin = AxisCommand(Mode.V, 0.0, limits=self.limits_for(False))
+        ang = AxisCommand(Mode.V, 0.0, limits=self.limits_for(True))
+        names = ctx.axis_names
+        cmds = {i: (ang if is_angular(names[i]) else lin) for i in indices}
+        rest = tuple((i, is_angular(names[i])) for i in indices)
+
+        def done(cell: CellLike, s: "GuardInputs") -> bool:
+            xd = s.xdot
+            for i, a in rest:
+                if abs(xd[i]) > (REST_SPEED_ROT if a else REST_SPEED):
+                    return False
+            return True
+
+        return SkillPlan(cmds, None, done, needs_kinematics=True)
+
+    def plan(self, ctx: BindContext) -> SkillPlan:
+        if self.axes:
+            idx = [ctx.index(a, "Stop") for a in self.axes]
+        else:
+            idx = list(range(len(ctx.axis_names)))
+        return self.plan_indices(ctx, idx)
+
+    @property
+    def label(self) -> str:
+        return " ".join(f"{a}:V0" for a in self.axes) if self.axes else "all:V0"
+
+
+# --------------------------------------------------------------- actions
+@dataclass(frozen=True)
+class _Gripper(Skill):
+    gripper: str
+    _closed: bool = field(default=False, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.gripper, str) or not self.gripper.isidentifier():
+            raise ConfigError(f"gripper names are identifiers like 'follower' or 'left', got {self.gripper!r}")
+
+    @property
+    def completes(self) -> bool:
+        return True
+
+    def plan(self, ctx: BindContext) -> SkillPlan:
+        name, closed = self.gripper, self._closed
+
+        def enter(cell: CellLike) -> dict[int, AxisCommand] | str:
+            cell.set_gripper(name, closed)
+            return {}
+
+        def done(cell: CellLike, s: "GuardInputs") -> bool:
+            return not cell.gripper_busy(name)
+
+        return SkillPlan({}, enter, done)
+
+    @property
+    def label(self) -> str:
+        return f"{type(self).__name__} {self.gripper}"
+
+
+@dataclass(frozen=True)
+class OpenGripper(_Gripper):
+    """Open a gripper (6.2 step 5 "Opening follower gripper", 7.2 step 5); the axes hold."""
+
+
+@dataclass(frozen=True)
+class CloseGripper(_Gripper):
+    """Close a gripper (grasp the cap, section 8); the axes hold."""
+
+    _closed: bool = field(default=True, init=False, repr=False, compare=False)
+
+
+@dataclass(frozen=True)
+class Wait(Skill):
+    """Hold every axis for ``duration`` seconds."""
+
+    duration: float
+
+    def __post_init__(self) -> None:
+        _positive("Wait duration", self.duration, allow_none=False)
+
+    @property
+    def completes(self) -> bool:
+        return True
+
+    def plan(self, ctx: BindContext) -> SkillPlan:
+        d = float(self.duration)
+        return SkillPlan({}, None, lambda cell, s: s.t >= d)
+
+    @property
+    def label(self) -> str:
+        return f"Wait {self.duration:g} s"
+
+
+# ---------------------------------------------------------------- compose
+@dataclass(frozen=True)
+class Motion(Skill):
+    """Several skills in one instruction, each on its own axes (Remark 5, 4.4:
+    ``MoveAlongZ [+10mm/s]-Admittance[XY]``). A ``Stop`` without axes covers
+    every axis the other parts leave free. Completes when every part that
+    completes has completed (never, if no part completes on its own)."""
+
+    items: tuple[Skill, ...]
+
+    def __post_init__(self) -> None:
+        flat: list[Skill] = []
+        for p in self.items:
+            if not isinstance(p, Skill):
+                raise ConfigError(f"Motion parts are skills, got {p!r}")
+            flat.extend(p.parts())
+        object.__setattr__(self, "items", tuple(flat))
+        seen: dict[str, str] = {}
+        rest_stops = 0
+        grippers: set[str] = set()
+        for p in flat:
+            for a in p.axes_named:
+                if a in seen:
+                    raise ConfigError(f"axis '{a}' is commanded by both {seen[a]} and {type(p).__name__}")
+                seen[a] = type(p).__name__
+            if isinstance(p, Stop) and not p.axes:
+                rest_stops += 1
+            if isinstance(p, _Gripper):
+                if p.gripper in grippers:
+                    raise ConfigError(f"gripper '{p.gripper}' is commanded twice in one instruction")
+                grippers.add(p.gripper)
+            if isinstance(p, Motion):  # pragma: no cover - flattened above
+                raise ConfigError("nested Motion")
+        if rest_stops > 1:
+            raise ConfigError("only one Stop without axes per instruction")
+
+    def parts(self) -> tuple[Skill, ...]:
+        return self.items
+
+    @property
+    def axes_named(self) -> tuple[str, ...]:
+        return tuple(a for p in self.items for a in p.axes_named)
+
+    @property
+    def completes(self) -> bool:
+        return any(p.completes for p in self.items)
+
+    @property
+    def label(self) -> str:
+        return " - ".join(p.label for p in self.items)
+
+
+def plan_parts(skill: Skill, ctx: BindContext) -> list[SkillPlan]:
+    """Bind every part of a skill; a Stop without axes takes the axes the others leave."""
+    parts = skill.parts()
+    plans: list[SkillPlan | None] = []
+    taken: set[int] = set()
+    rest: Stop | None = None
+    for p in parts:
+        if isinstance(p, Stop) and not p.axes and len(parts) > 1:
+            rest = p
+            plans.append(None)
+            continue
+        pl = p.plan(ctx)
+        if isinstance(p, MoveTo):
+            for a in p.pose_axes(ctx):
+                taken.add(ctx.index(a, f"pose '{p.pose}'"))
+        taken.update(pl.commands)
+        plans.append(pl)
+    if rest is not None:
+        idx = [i for i in range(len(ctx.axis_names)) if i not in taken]
+        plans[plans.index(None)] = rest.plan_indices(ctx, idx)
+    return [p for p in plans if p is not None]
+
+
+__all__ = [
+    "BindContext", "CloseGripper", "Compliant", "ForceBounded", "Motion", "MoveAlong", "MoveTo", "OpenGripper",
+    "RotateAbout", "Skill", "SkillPlan", "Stop", "Wait", "plan_parts",
+]

@@ -1,0 +1,58 @@
+"""The shipped programs written both ways are the same Program (issue 4: "Every program can
+also be built with the Python API, and the two are equivalent").
+
+``examples/*.task`` parsed by the language equals the program built by
+:mod:`forceskills.skills.shipped` with the Python API: dataclass equality,
+floats converted by the same :func:`~forceskills.skills.units.si`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from forceskills.skills import load_program
+from forceskills.skills.shipped import CAP, INS, SHIPPED, cap_rotation, pipette, plunger_insertion
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+@pytest.mark.parametrize("name", sorted(SHIPPED))
+def test_task_file_equals_python_api(name: str) -> None:
+    parsed = load_program(EXAMPLES / name)
+    built = SHIPPED[name]()
+    assert parsed == built
+    assert hash(parsed) == hash(built)
+
+
+def test_every_example_has_a_python_twin() -> None:
+    assert sorted(p.name for p in EXAMPLES.glob("*.task")) == sorted(SHIPPED)
+
+
+def test_paper_parameters() -> None:
+    """Sections 6.3 and 7.3, in SI."""
+    assert (INS.speed, INS.M, INS.M_rot, INS.D, INS.D_rot, INS.f_up, INS.f_down) == (
+        0.075, 0.2, 0.1, 15.0, 15.0, 1.0, 0.5)
+    assert (CAP.speed, CAP.M, CAP.M_rot, CAP.D, CAP.D_rot) == (0.001, 0.5, 0.2, 40.0, 50.0)
+    assert (CAP.f_switch, CAP.F_min, CAP.F_max, CAP.K_min, CAP.K_max) == (0.5, 0.2, 0.5, 1300.0, 1600.0)
+    assert (CAP.screw_speed, CAP.tau_thr) == (0.1, 0.05)
+
+
+def test_fig6_mode_tables() -> None:
+    """The per-variable modes of Fig. 6 (P, V, A, F) as the programs set them."""
+    ins = {r["state"]: r for r in plunger_insertion().mode_table()}
+    assert {k: v for k, v in ins["approach"].items() if k != "state"} == dict.fromkeys(
+        ["x", "y", "z", "phi", "theta"], "P")
+    assert ins["insert"]["z"] == "V" and all(ins["insert"][a] == "A" for a in ("x", "y", "phi", "theta"))
+    assert ins["stopping"]["z"] == "V→0"
+    cap = {r["state"]: r for r in cap_rotation().mode_table()}
+    assert cap["contact"]["z"] == "V" and all(cap["contact"][a] == "A" for a in ("x", "y", "phi", "theta", "psi"))
+    assert cap["screw"]["z"] == "VF" and cap["screw"]["psi"] == "V"
+    assert all(cap["screw"][a] == "A" for a in ("x", "y", "phi", "theta"))
+    assert cap["stopping"]["psi"] == "V→0"
+    full = pipette()
+    names = [s.name for s in full.states]
+    assert names[:4] == ["approach_insertion", "insert", "stop_insertion", "release_plunger"]
+    assert names.index("grasp_cap") < names.index("align_cap") < names.index("cap_contact")
+    assert {p.name for p in full.poses} == {"appr_ins", "cap_pregrasp", "cap_grasp", "cap_lift", "cap_aligned"}

@@ -1,0 +1,423 @@
+"""Executor on the kinematic plant with virtual springs (issue 4, "Must show"; sections 6.2-6.3, 7.2).
+
+The YuMi (relative task of the right TCP w.r.t. the left, as in (45)-(46))
+when ``robots/data/yumi.xml`` loads, else the Panda with an absolute task of
+its ``tcp`` frame; the task is named ``rel`` either way, the programs' primary
+task. Shown: the hysteresis of 6.3 (stop, resume, stop), a timeout into the
+failure state, a torque guard ending a rotation, no jump of the commanded
+joint velocity at mode changes, well-formed traces, poses from the cell,
+grippers, and the shipped programs running unchanged.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from forceskills import load_robot
+from forceskills.control import ReactiveForceController
+from forceskills.sim.kinematic import KinematicCell, SpringContact
+from forceskills.skills import (
+    BindError,
+    CloseGripper,
+    Compliant,
+    CycleInfo,
+    Failure,
+    ForceBounded,
+    Fz,
+    If,
+    MoveAlong,
+    MoveTo,
+    OpenGripper,
+    Pose,
+    Program,
+    RotateAbout,
+    State,
+    Stop,
+    Success,
+    Timeout,
+    Tz,
+    Until,
+    Wait,
+    bind,
+    load_program,
+    pos,
+    run,
+    time_in_state,
+)
+from forceskills.tasks import PoseTask
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+TS = 0.004
+COMPS5 = "x y z phi theta"
+COMPS6 = "x y z phi theta psi"
+
+
+@dataclass
+class Rig:
+    robot: object
+    name: str
+    q0: np.ndarray
+
+
+@pytest.fixture(scope="module")
+def rig() -> Rig:
+    try:
+        robot = load_robot("yumi")
+        q0 = np.zeros(robot.nq)
+        q0[:7] = np.deg2rad([0, -130, -30, 30, -40, 90, 0])
+        q0[7:] = np.deg2rad([0, -130, 30, 30, 40, 90, 0])
+        return Rig(robot, "yumi", q0)
+    except Exception:  # pragma: no cover - the YuMi model is another issue's
+        robot = load_robot("panda")
+        q0 = np.array([0.0, -0.4, 0.0, -2.2, 0.0, 1.9, 0.8])
+        return Rig(robot, "panda", q0)
+
+
+def make(rig: Rig, comps: str = COMPS5) -> tuple[ReactiveForceController, np.ndarray]:
+    if rig.name == "yumi":
+        task = PoseTask(rig.robot, follower="tcp_right", leader="tcp_left", components=comps, name="rel")
+    else:
+        task = PoseTask(rig.robot, follower="tcp", components=comps, name="rel")
+    c = ReactiveForceController(rig.robot, [task], ts=TS)
+    c.evaluate_tasks(rig.q0, np.zeros(rig.robot.nq))
+    return c, c.x.copy()
+
+
+COMPLIANCE = Compliant("x y phi theta", mass=0.2, damping=15.0, mass_rot=0.1, damping_rot=15.0)
+
+
+class Recorder:
+    """on_cycle hook: state, commanded joint velocity, task velocity, µ per cycle."""
+
+    def __init__(self, hook=None) -> None:
+        self.states: list[str] = []
+        self.v_next: list[np.ndarray] = []
+        self.xdot: list[np.ndarray] = []
+        self.mu: list[np.ndarray] = []
+        self.switch: list[bool] = []
+        self.hook = hook
+
+    def __call__(self, info: CycleInfo) -> None:
+        assert info.result is not None
+        self.states.append(info.state)
+        self.v_next.append(info.result.v_next.copy())
+        self.xdot.append(info.result.xdot.copy())
+        self.mu.append(np.array(info.mu, dtype=float))
+        self.switch.append(info.transitioned)
+        if self.hook:
+            self.hook(info)
+
+
+def check_trace(trace: list[dict], program: Program) -> None:
+    names = {s.name for s in program.states}
+    assert trace and trace[0]["reason"] == "start" and trace[0]["state"] == program.states[0].name
+    ts = [e["t"] for e in trace]
+    assert ts == sorted(ts)
+    for e in trace:
+        assert set(e) == {"t", "state", "reason"}
+        assert isinstance(e["t"], float) and math.isfinite(e["t"])
+        assert e["state"] in names and isinstance(e["reason"], str) and e["reason"]
+    json.dumps(trace)
+
+
+def max_joint_jump(rec: Recorder, v_start: np.ndarray) -> tuple[np.ndarray, list[int]]:
+    """max |Δq̇| per joint over the cycles whose commands are a new state's (the switches)."""
+    v = [v_start] + rec.v_next
+    idx = [k for k, s in enumerate(rec.switch) if s]
+    jumps = np.array([np.abs(v[k + 1] - v[k]) for k in idx])
+    return jumps.max(axis=0), idx
+
+
+# ------------------------------------------------------------------ hysteresis
+def test_hysteresis_stop_resume_stop(rig: Rig) -> None:
+    """6.3: |Fz| >= 1 N enters Stopping motion; when the spring yields (force < 0.5 N)
+    the insertion resumes, hits again and stops for good, then the gripper opens."""
+    c, x0 = make(rig)
+    spring = SpringContact(axis=c.axis("rel.z"), x0=x0[2] + 0.004, stiffness=2000.0, direction=1)
+    cell = KinematicCell(c, rig.q0, contacts=[spring])
+    prog = Program("hysteresis", (
+        State("insert", MoveAlong("z", 0.075) + COMPLIANCE, (Until(abs(Fz) >= 1.0), Timeout(2.0, "failed"))),
+        State("stopping", Stop(("z",)) + COMPLIANCE,
+              (If(abs(Fz) < 0.5, "insert"), Until(time_in_state >= 0.2))),
+        State("release", OpenGripper("follower"), (Timeout(1.0, "failed"),)),
+        Success("done"), Failure("failed"),
+    ))
+    yielded = []
+
+    def hook(info: CycleInfo) -> None:
+        if info.state == "stopping" and not yielded:  # the part gives way once: a false positive
+            yielded.append(info.t)
+            spring.x0 += 0.006
+
+    bound = bind(prog, c)
+    ix, iz = c.axis("rel.x"), c.axis("rel.z")
+    s_ins, s_stop = bound.states[0], bound.states[1]
+    # the compliant axes keep their very command object across the switch (nothing to re-apply)
+    assert s_ins.commands[ix] is s_stop.commands[ix] and s_ins.commands[ix].label == "VA"
+    assert s_ins.commands[iz].label == "V" and s_stop.commands[iz].target == 0.0
+    rec = Recorder(hook)
+    res = run(bound, cell, 3.0, rec)
+    assert res.success and res.final_state == "done", res.trace
+    assert [e["state"] for e in res.trace] == ["insert", "stopping", "insert", "stopping", "release", "done"]
+    reasons = [e["reason"] for e in res.trace]
+    assert reasons[1] == reasons[3] == "until |Fz| >= 1 N"
+    assert reasons[2] == "if |Fz| < 0.5 N"
+    assert reasons[4] == "until time >= 0.2 s" and reasons[5] == "done"
+    assert cell.grippers == {"follower": False}
+    assert res.failures == 0
+    check_trace(res.trace, prog)
+    # the force is above the up-threshold when stopping starts, the stop holds above the down-threshold
+    mu = np.array(rec.mu)[:, c.axis("rel.z")]
+    st = np.array(rec.states)
+    last_stop = np.flatnonzero(st == "stopping")
+    assert np.all(np.abs(mu[last_stop[-50:]]) >= 0.5)
+    assert res.trace[4]["t"] - res.trace[3]["t"] == pytest.approx(0.2, abs=1.5 * TS)
+
+
+def test_mode_changes_do_not_jump_the_joint_velocity(rig: Rig) -> None:
+    """P -> V+A -> V->0 (+A) -> V+A -> V->0 -> hold: at every switch, max |Δq̇| <= a_max·Ts."""
+    c, x0 = make(rig)
+    spring = SpringContact(axis=c.axis("rel.z"), x0=x0[2] + 0.006, stiffness=2000.0, direction=1)
+    cell = KinematicCell(c, rig.q0, contacts=[spring])
+    target = {"x": x0[0] + 0.002, "y": x0[1] - 0.002, "z": x0[2], "phi": x0[3], "theta": x0[4]}
+    prog = Program("modes", (
+        State("approach", MoveTo("p", v_max=0.05), (Timeout(2.0, "failed"),)),
+        State("insert", MoveAlong("z", 0.075) + COMPLIANCE, (Until(abs(Fz) >= 1.0), Timeout(2.0, "failed"))),
+        State("stopping", Stop(("z",)) + COMPLIANCE, (If(abs(Fz) < 0.5, "insert"), Until(time_in_state >= 0.1))),
+        State("back", MoveAlong("z", -0.05), (Until(time_in_state >= 0.1),)),
+        State("halt", Stop(), (Timeout(1.0, "failed"),)),
+        State("hold", Wait(0.05)),
+        Success("done"), Failure("failed"),
+    ), (Pose("p", target),))
+    rec = Recorder()
+    v_start = cell.v.copy()
+    res = run(prog, cell, 5.0, rec)
+    assert res.success, res.trace
+    assert [e["state"] for e in res.trace] == ["approach", "insert", "stopping", "back", "halt", "hold", "done"]
+    jump, idx = max_joint_jump(rec, v_start)
+    assert len(idx) >= 5
+    bound = rig.robot.a_max * TS
+    assert np.all(jump <= bound * (1 + 1e-9) + 1e-12), (jump, bound)
+    # and over the whole run: the controller never exceeds the joint acceleration limits
+    v = np.array([v_start] + rec.v_next)
+    assert np.all(np.abs(np.diff(v, axis=0)).max(axis=0) <= bound * (1 + 1e-9) + 1e-12)
+    # the task velocity along z changes by at most its generator's a_max·Ts (1 m/s², default) at the
+    # switch into the stop (V 75 mm/s -> V 0): a deceleration, not a jump
+    zd = np.array([x[c.axis("rel.z")] for x in rec.xdot])
+    k_stop = rec.states.index("stopping")
+    assert abs(zd[k_stop + 1] - zd[k_stop]) <= 1.0 * TS * 1.1 + 1e-6
+    assert res.failures == 0
+    check_trace(res.trace, prog)
+
+
+# -------------------------------------------------------------------- timeout
+def test_timeout_leads_to_the_failure_state(rig: Rig) -> None:
+    c, x0 = make(rig)
+    cell = KinematicCell(c, rig.q0)  # no contact: the force never comes
+    prog = Program("timeout", (
+        State("search", MoveAlong("z", 0.01) + COMPLIANCE, (Until(abs(Fz) >= 1.0), Timeout(0.1, "no_contact"))),
+        Success("done"), Failure("no_contact"),
+    ))
+    res = run(prog, cell, 2.0)
+    assert not res.success
+    assert res.final_state == "no_contact"
+    assert res.trace[-1]["reason"] == "timeout 0.1 s"
+    assert res.trace[-1]["t"] == pytest.approx(0.1, abs=1.5 * TS)
+    check_trace(res.trace, prog)
+    # a terminal state leaves every axis stopping (V, target 0)
+    assert all(cmd.mode.value == "V" and cmd.target == 0.0 for cmd in c.commands)
+
+
+def test_max_time_ends_the_run_unsuccessfully(rig: Rig) -> None:
+    c, _ = make(rig)
+    cell = KinematicCell(c, rig.q0)
+    prog = Program("forever", (State("w", Wait(10.0)), Success("done")))
+    res = run(prog, cell, 0.05)
+    assert not res.success and res.final_state == "w"
+    assert res.trace[-1]["reason"] == "max_time 0.05 s"
+    assert res.cycles == pytest.approx(0.05 / TS, abs=1)
+
+
+def test_a_bound_program_run_again_holds_where_the_robot_is(rig: Rig) -> None:
+    c, x0 = make(rig)
+    cell = KinematicCell(c, rig.q0)
+    bound = bind(Program("hold", (State("w", Wait(10.0)), Success("done"))), c)
+    assert not run(bound, cell, 0.02).success  # ends in the hold state
+    cell.q[1] += 0.05  # the cell moves the robot between the runs
+    c.evaluate_tasks(cell.q, cell.v)
+    x_new = c.x.copy()
+    assert np.abs(x_new - x0).max() > 1e-3
+    run(bound, cell, 0.1)
+    c.evaluate_tasks(cell.q, cell.v)
+    assert np.abs(c.x - x_new).max() < 1e-6
+
+
+# --------------------------------------------------------------- torque guard
+def test_torque_guard_ends_a_rotation(rig: Rig) -> None:
+    """7.2 step 4: psi V at 0.5 rad/s against a two-sided rotational spring until
+    |Tz| >= 0.05 Nm, then Stop (completes at rest), then done."""
+    c, x0 = make(rig, COMPS6)
+    ipsi = c.axis("rel.psi")
+    spring = SpringContact(axis=ipsi, x0=x0[5], stiffness=1.0, direction=1, two_sided=True)
+    cell = KinematicCell(c, rig.q0, contacts=[spring])
+    rec = Recorder()
+    prog = Program("rotate", (
+        State("screw", RotateAbout("psi", 0.5) + COMPLIANCE, (Until(abs(Tz) >= 0.05), Timeout(1.0, "failed"))),
+        State("stopping", Stop(("psi",)) + COMPLIANCE, (Timeout(1.0, "failed"),)),
+        Success("done"), Failure("failed"),
+    ))
+    res = run(prog, cell, 3.0, rec)
+    assert res.success, res.trace
+    assert [e["reason"] for e in res.trace] == ["start", "until |Tz| >= 0.05 Nm", "done"]
+    mu = np.array(rec.mu)[:, ipsi]
+    k = rec.states.index("stopping")
+    assert abs(mu[k]) >= 0.05 and np.all(np.abs(mu[: k - 1]) < 0.05)
+    # the rotation went the commanded way, and is at rest at the end
+    assert cell.true_wrench()[ipsi] < 0  # the spring pushes back against +psi
+    assert abs(c.xdot[ipsi]) < 2e-2
+    check_trace(res.trace, prog)
+
+
+def test_force_bounded_rotation_keeps_the_contact_force_in_its_band(rig: Rig) -> None:
+    """7.2 step 3: z force-bounded in [0.2, 0.5] N (K in [1300, 1600] N/m) while psi turns."""
+    c, x0 = make(rig, COMPS6)
+    iz = c.axis("rel.z")
+    springs = [SpringContact(axis=iz, x0=x0[2] + 0.0005, stiffness=1500.0, direction=1),
+               SpringContact(axis=c.axis("rel.psi"), x0=x0[5], stiffness=0.4, direction=1, two_sided=True)]
+    cell = KinematicCell(c, rig.q0, contacts=springs)
+    comp5 = Compliant("x y phi theta psi", mass=0.5, damping=40.0, mass_rot=0.2, damping_rot=50.0)
+    comp4 = Compliant("x y phi theta", mass=0.5, damping=40.0, mass_rot=0.2, damping_rot=50.0)
+    fb = ForceBounded("z", 0.2, 0.5, 1300.0, 1600.0)
+    prog = Program("cap", (
+        State("contact", MoveAlong("z", 0.001) + comp5, (Until(abs(Fz) >= 0.5), Timeout(2.0, "failed"))),
+        State("screw", fb + RotateAbout("psi", 0.1) + comp4, (Until(abs(Tz) >= 0.05), Timeout(3.0, "failed"))),
+        Success("done"), Failure("failed"),
+    ))
+    rec = Recorder()
+    res = run(prog, cell, 6.0, rec)
+    assert res.success, res.trace
+    F = -np.array(rec.mu)[:, iz]
+    screw = np.array(rec.states) == "screw"
+    assert F[screw].min() >= 0.2 - 0.02 and F[screw].max() <= 0.5 + 0.03
+    assert res.failures == 0
+
+
+# ----------------------------------------------------------- poses, grippers
+def test_pose_from_the_cell_fallback_and_missing(rig: Rig) -> None:
+    c, x0 = make(rig)
+    prog = Program("poses", (
+        State("a", MoveTo("near"), (Timeout(2.0, "failed"),)),
+        State("b", MoveTo("measured"), (Timeout(2.0, "failed"),)),
+        State("grasp", CloseGripper("follower")),
+        Success("done"), Failure("failed"),
+    ), (Pose("near", {"z": x0[2] - 0.003}, from_cell=True), Pose("measured", from_cell=True)))
+    # 1. the cell provides both poses
+    cell = KinematicCell(c, rig.q0)
+    cell.poses["near"] = {"z": x0[2] - 0.002}
+    # axes the controller lacks (psi of a 5-dimensional task, another task) are left out
+    cell.poses["measured"] = {"rel.x": x0[0] + 0.002, "z": x0[2], "psi": 0.3, "leader.z": 1.0}
+    res = run(prog, cell, 4.0)
+    assert res.success, res.trace
+    c.evaluate_tasks(cell.q, cell.v)
+    assert c.x[0] == pytest.approx(x0[0] + 0.002, abs=2e-4) and c.x[2] == pytest.approx(x0[2], abs=2e-4)
+    assert cell.grippers == {"follower": True}
+    # 2. the cell knows neither: the fallback serves 'near', 'measured' fails the run
+    c2, _ = make(rig)
+    cell2 = KinematicCell(c2, rig.q0)
+    res2 = run(prog, cell2, 4.0)
+    assert not res2.success and res2.final_state == "failed"
+    assert res2.trace[-1]["reason"] == "pose 'measured' is not provided by the cell"
+    c2.evaluate_tasks(cell2.q, cell2.v)
+    assert c2.x[2] == pytest.approx(x0[2] - 0.003, abs=2e-4)
+    # a cell pose with a bad axis name, or none of the controller's axes, fails the run too
+    for bad, msg in (({"w": 1.0}, "unknown axis 'w'"), ({"leader.z": 1.0}, "names no axis of the controller")):
+        c3, _ = make(rig)
+        cell3 = KinematicCell(c3, rig.q0)
+        cell3.poses["near"] = bad
+        res3 = run(prog, cell3, 1.0)
+        assert res3.final_state == "failed" and msg in res3.trace[-1]["reason"]
+
+
+def test_dwell_for_holds_the_guard(rig: Rig) -> None:
+    c, x0 = make(rig)
+    cell = KinematicCell(c, rig.q0)
+    prog = Program("dwell", (
+        State("go", MoveAlong("z", 0.02), (Until(pos("z") >= x0[2] + 0.001, dwell=0.05), Timeout(1.0, "failed"))),
+        Success("done"), Failure("failed"),
+    ))
+    res = run(prog, cell, 2.0)
+    assert res.success
+    assert res.trace[-1]["reason"].endswith("for 0.05 s")
+    c.evaluate_tasks(cell.q, cell.v)
+    assert c.x[2] >= x0[2] + 0.001 + 0.015 * 0.05  # kept moving through the dwell
+
+
+def test_bind_rejects_axes_the_controller_lacks(rig: Rig) -> None:
+    c, _ = make(rig)  # no psi
+    prog = Program("needs_psi", (State("r", RotateAbout("psi", 0.1), (Until(abs(Tz) > 1.0), Timeout(1.0, "f"))),
+                                 Success("ok"), Failure("f")))
+    with pytest.raises(BindError, match=r"rel\.psi.*controller axes: rel\.x"):
+        bind(prog, c)
+    prog2 = Program("other_task", (State("m", MoveAlong("arm.z", 0.1), (Until(abs(Fz) > 1.0), Timeout(1.0, "f"))),
+                                   Success("ok"), Failure("f")))
+    with pytest.raises(BindError, match="arm.z"):
+        bind(prog2, c)
+
+
+# ------------------------------------------------------------ shipped programs
+def test_shipped_plunger_insertion_runs_on_the_kinematic_cell(rig: Rig) -> None:
+    prog = load_program(EXAMPLES / "plunger_insertion.task")
+    c, x0 = make(rig)
+    cell = KinematicCell(c, rig.q0, contacts=[SpringContact(axis=c.axis("rel.z"), x0=x0[2] + 0.006,
+                                                            stiffness=2000.0)])
+    cell.poses["appr_ins"] = {"x": x0[0] + 0.001, "y": x0[1], "z": x0[2] - 0.001, "phi": x0[3], "theta": x0[4]}
+    res = run(prog, cell, 5.0)
+    assert res.success, res.trace
+    assert [e["state"] for e in res.trace] == ["approach", "insert", "stopping", "release", "done"]
+    assert cell.grippers == {"follower": False}
+    check_trace(res.trace, prog)
+    json.dumps(res.to_dict())
+
+
+def test_shipped_cap_rotation_runs_on_the_kinematic_cell(rig: Rig) -> None:
+    prog = load_program(EXAMPLES / "cap_rotation.task")
+    c, x0 = make(rig, COMPS6)
+    springs = [SpringContact(axis=c.axis("rel.z"), x0=x0[2] + 0.0004, stiffness=1500.0),
+               SpringContact(axis=c.axis("rel.psi"), x0=x0[5], stiffness=0.5, two_sided=True)]
+    cell = KinematicCell(c, rig.q0, contacts=springs)
+    cell.poses["appr_cap"] = dict(zip(COMPS6.split(), x0))
+    res = run(prog, cell, 6.0)
+    assert res.success, res.trace
+    assert [e["state"] for e in res.trace] == ["approach", "contact", "screw", "stopping", "release", "done"]
+    assert cell.grippers == {"leader": False}
+    check_trace(res.trace, prog)
+
+
+def test_shipped_pipette_runs_on_the_kinematic_cell(rig: Rig) -> None:
+    """Section 8: insertion, release, retreat, cap grasp, look-and-move alignment, cap rotation."""
+    prog = load_program(EXAMPLES / "pipette.task")
+    c, x0 = make(rig, COMPS6)
+    iz, ipsi = c.axis("rel.z"), c.axis("rel.psi")
+    springs = [SpringContact(axis=iz, x0=x0[2] + 0.004, stiffness=1500.0),
+               SpringContact(axis=ipsi, x0=x0[5], stiffness=0.5, two_sided=True)]
+    cell = KinematicCell(c, rig.q0, contacts=springs)
+    home = dict(zip(COMPS6.split(), x0))
+    cell.poses["appr_ins"] = {k: v for k, v in home.items() if k != "psi"}
+    cell.poses["cap_pregrasp"] = home | {"x": x0[0] + 0.003, "z": x0[2] - 0.004}
+    cell.poses["cap_grasp"] = home | {"x": x0[0] + 0.003, "z": x0[2] - 0.002}
+    cell.poses["cap_lift"] = home | {"x": x0[0] + 0.003, "z": x0[2] - 0.004}
+    cell.poses["cap_aligned"] = home | {"z": x0[2] + 0.0035}  # 0.5 mm before the contact
+    res = run(prog, cell, 8.0)
+    assert res.success, res.trace
+    assert [e["state"] for e in res.trace] == [
+        "approach_insertion", "insert", "stop_insertion", "release_plunger", "retreat", "to_cap", "reach_cap",
+        "grasp_cap", "lift_cap", "align_cap", "cap_contact", "screw", "stop_rotation", "release_cap", "done"]
+    assert cell.grippers == {"follower": True, "leader": False}
+    assert res.failures == 0
+    check_trace(res.trace, prog)
