@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from forceskills.analysis.admittance_tuning import tune_report
@@ -67,6 +67,7 @@ def test_joint_limits_never_exceeded(dx: list[float], dang: list[float], seed: i
 
 
 @SLOW
+@example(stiffness=1600.0, speed=5e-3, noise=0.0, seed=0)  # the stiffest environment, no noise
 @given(
     stiffness=st.floats(1300.0, 1600.0),
     speed=st.floats(0.5e-3, 5e-3),
@@ -78,7 +79,8 @@ def test_force_stays_in_bounds_for_any_stiffness_in_the_interval(stiffness: floa
     ctrl = _controller()
     z = ctrl.axis("tcp.z")
     box = noise  # bounded (uniformly clipped) noise of half-width `noise`
-    fb = ForceBound(0.2, 0.5, 1300.0, 1600.0, direction=-1, gamma=0.05, noise=box)
+    # model error: the Ts^3 term that the prediction (4) leaves out (docs/controller.md)
+    fb = ForceBound(0.2, 0.5, 1300.0, 1600.0, direction=-1, gamma=0.05, noise=box, model_error=(2e-4, 0.0))
     ctrl.set_command(z, AxisCommand(Mode.V, -speed, force_bound=fb, limits=Limits(0.05, 0.5, 10.0)))
     spring = SpringContact(z, START_POSE[2] - 1e-3, stiffness, direction=-1)
     cell = KinematicCell(ctrl, Q0, contacts=[spring], force_noise=noise, noise_bound=box, seed=seed)

@@ -18,3 +18,11 @@ REGISTRARS.append(_register_scenarios)
 from forceskills.analysis.bench import register as _register_bench  # noqa: E402
 
 REGISTRARS.append(_register_bench)
+
+from forceskills.skills.check import register as _register_check  # noqa: E402
+
+REGISTRARS.append(_register_check)
+
+from forceskills.analysis.campaign import register as _register_campaign  # noqa: E402
+
+REGISTRARS.append(_register_campaign)

@@ -235,3 +235,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--cycles", type=int, default=5000, help="timed cycles per benchmark (default 5000)")
     b.add_argument("--report", metavar="FILE.json", help="write the JSON report")
     b.set_defaults(func=_cmd_bench)
+
+from forceskills.analysis.campaign import bench_campaign as _bench_campaign  # noqa: E402
+EXTRA_BENCHES.append(_bench_campaign)

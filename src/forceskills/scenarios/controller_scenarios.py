@@ -70,8 +70,11 @@ def run_force_bound(p: dict[str, Any], options: RunOptions) -> ScenarioOutcome:
     # the controller's noise box: 3 standard deviations; the cell clips its
     # Gaussian noise there, so the noise is bounded as Remark 1 assumes
     box = 3.0 * sigma
+    # the model-error box v_F (19) covers the prediction (4), exact to second
+    # order only: its Ts^3 term moves the TCP by up to ~4e-8 m per cycle here,
+    # 6e-5 N at k_max (docs/controller.md)
     bound = ForceBound(f_min=p["f_min_N"], f_max=p["f_max_N"], k_min=p["k_min"], k_max=p["k_max"],
-                       direction=-1, gamma=p["gamma"], noise=box)
+                       direction=-1, gamma=p["gamma"], noise=box, model_error=(p["model_error_N"], 0.0))
     ctrl.set_command(z, AxisCommand(Mode.V, -p["speed_mm_s"] / 1000.0, force_bound=bound,
                                     limits=Limits(0.05, 0.5, 10.0)))
     gap = p["gap_mm"] / 1000.0
@@ -129,6 +132,7 @@ register(Scenario(
         Param("k_max", 1600.0, "N/m", "controller's stiffness interval, upper end", float, 1.0, 1e6),
         Param("force_noise_N", 0.0, "N", "std of the force measurement noise (clipped at 3 std)", float, 0.0, 10.0),
         Param("gamma", 0.05, "m/s^2", "braking acceleration gamma_x of (32)", float, 1e-4, 10.0),
+        Param("model_error_N", 2e-4, "N", "half-width of the model-error box v_F on F (19)", float, 0.0, 1.0),
         Param("gap_mm", 2.0, "mm", "initial distance to the surface", float, 0.0, 100.0),
         Param("duration_s", 2.0, "s", "simulated time", float, 0.01, 600.0),
         Param("ts", 0.004, "s", "control period", float, 1e-4, 0.02),

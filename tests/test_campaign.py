@@ -1,0 +1,412 @@
+"""Robustness campaigns: expansion, validation, local/Ray backends, resume, Ctrl-C, aggregation, plot."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from forceskills.analysis import campaign as cp
+from forceskills.analysis.campaign import (CampaignSpec, InlineExecutor, aggregate, parse_campaign,
+                                           run_campaign, run_trial)
+from forceskills.cli import main
+
+SHORT = ["--set", "duration_s=0.5"]
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def _volatile_free(t: dict[str, Any]) -> dict[str, Any]:
+    """A trial without its timing fields (they differ between two runs of the same trial)."""
+    t = json.loads(json.dumps(t))
+    t.pop("wall_time_s", None)
+    if t.get("controller"):
+        t["controller"].pop("cycle_us", None)
+    return t
+
+
+# ------------------------------------------------------------------ expansion
+def test_grid_expansion_is_the_cartesian_product_with_trial_seeds() -> None:
+    spec = parse_campaign("force-bound", ["stiffness_N_m=1100,1450,1800", "force_noise_N=0,0.02"],
+                          trials=3, seed=7, sets=["duration_s=0.5"])
+    cells = spec.cells()
+    assert len(cells) == 6
+    assert cells[0] == {"stiffness_N_m": 1100.0, "force_noise_N": 0.0}
+    assert cells[1] == {"stiffness_N_m": 1100.0, "force_noise_N": 0.02}  # row-major, last key fastest
+    assert cells[-1] == {"stiffness_N_m": 1800.0, "force_noise_N": 0.02}
+    trials = spec.expand()
+    assert len(trials) == 18
+    assert [(t.cell, t.trial) for t in trials[:4]] == [(0, 0), (0, 1), (0, 2), (1, 0)]
+    assert all(t.params["duration_s"] == 0.5 for t in trials)
+    # one seed per trial index, the same in every cell (common random numbers), distinct across trials
+    seeds = {t.trial: set() for t in trials}
+    for t in trials:
+        seeds[t.trial].add(t.params["seed"])
+    assert all(len(s) == 1 for s in seeds.values())
+    assert len({next(iter(s)) for s in seeds.values()}) == 3
+    # reproducible from --seed, different for another --seed
+    again = parse_campaign("force-bound", ["stiffness_N_m=1100,1450,1800", "force_noise_N=0,0.02"],
+                           trials=3, seed=7, sets=["duration_s=0.5"]).expand()
+    assert [t.params for t in again] == [t.params for t in trials]
+    other = parse_campaign("force-bound", ["stiffness_N_m=1100,1450,1800", "force_noise_N=0,0.02"],
+                           trials=3, seed=8, sets=["duration_s=0.5"]).expand()
+    assert [t.params["seed"] for t in other] != [t.params["seed"] for t in trials]
+
+
+def test_seed_key_is_not_overridden_when_fixed_or_absent() -> None:
+    fixed = parse_campaign("force-bound", trials=2, sets=["seed=5"]).expand()
+    assert [t.params["seed"] for t in fixed] == [5, 5]
+    no_seed = parse_campaign("joint-limits", ["task_speed_m_s=1,1.5"], trials=2).expand()
+    assert all("seed" not in t.params for t in no_seed) and len(no_seed) == 4
+
+
+def test_random_sampling_is_uniform_in_range_and_reproducible() -> None:
+    spec = parse_campaign("force-bound", ["force_noise_N=0,0.02"], ["stiffness_N_m=1200:1800", "gap_mm=1:3"],
+                          trials=40, seed=3)
+    trials = spec.expand()
+    assert len(trials) == 80
+    ks = [t.params["stiffness_N_m"] for t in trials if t.cell == 0]
+    assert all(1200.0 <= k <= 1800.0 for k in ks) and len(set(ks)) == 40
+    assert min(ks) < 1350 and max(ks) > 1650  # spread over the interval
+    # the same draws in every cell, reproducible, and different for another seed
+    assert ks == [t.params["stiffness_N_m"] for t in trials if t.cell == 1]
+    assert [t.params for t in parse_campaign("force-bound", ["force_noise_N=0,0.02"],
+                                             ["stiffness_N_m=1200:1800", "gap_mm=1:3"], trials=40,
+                                             seed=3).expand()] == [t.params for t in trials]
+    other = parse_campaign("force-bound", ["force_noise_N=0,0.02"], ["stiffness_N_m=1200:1800", "gap_mm=1:3"],
+                           trials=40, seed=4).expand()
+    assert [t.params["stiffness_N_m"] for t in other] != [t.params["stiffness_N_m"] for t in trials]
+    # an integer key is drawn as integers, endpoints included
+    ints = parse_campaign("force-bound", random=["seed=0:2"], trials=60).expand()
+    assert {t.params["seed"] for t in ints} == {0, 1, 2}
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--grid", "stiffnes=1,2"], "valid keys"),
+    (["--random", "nope=0:1"], "valid keys"),
+    (["--set", "bogus=1"], "valid keys"),
+    (["--grid", "stiffness_N_m=abc"], "expected a number"),
+    (["--grid", "stiffness_N_m=0.5"], "out of range"),
+    (["--random", "stiffness_N_m=1800:1200"], "above"),
+    (["--random", "stiffness_N_m=1200"], "lo:hi"),
+    (["--grid", "stiffness_N_m=1200", "--set", "stiffness_N_m=1300"], "twice"),
+    (["--trials", "0"], "--trials"),
+    (["--workers", "0"], "--workers"),
+    (["--address", "auto"], "--address"),
+    (["--plot-axes", "gap_mm", "--grid", "stiffness_N_m=1,2", "--plot", "x.png"], "not a grid key"),
+])
+def test_bad_input_exits_2_with_one_line(argv: list[str], needle: str, capsys: pytest.CaptureFixture[str],
+                                         tmp_path: Path) -> None:
+    rc = main(["campaign", "force-bound", *argv, "--report", str(tmp_path / "r.json")])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err.startswith("forceskills: error:") and needle in err
+    assert "Traceback" not in err
+    assert not (tmp_path / "r.json").exists()
+
+
+def test_unknown_key_lists_the_valid_keys(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["campaign", "force-bound", "--grid", "stiffnes=1"]) == 2
+    err = capsys.readouterr().err
+    for key in ("stiffness_N_m", "force_noise_N", "seed", "duration_s"):
+        assert key in err
+
+
+def test_unknown_scenario_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["campaign", "no-such-scenario"]) == 2
+    assert "force-bound" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- aggregation
+def _trial(cell: int, trial: int, success: bool, metrics: dict[str, Any], **kw: Any) -> dict[str, Any]:
+    return {"cell": cell, "trial": trial, "success": success, "metrics": metrics,
+            "params": kw.pop("params", {}), "sim_time_s": kw.pop("sim_time_s", 2.0), **kw}
+
+
+def test_aggregate_is_generic_with_the_named_aggregates() -> None:
+    spec = CampaignSpec("x", grid={"program": ["a.task", "b.task"]})
+    trials = [
+        _trial(0, 0, True, {"inserted": True, "insertion_time_s": 1.0, "peak_force_N": 3.0, "force_max_N": 9.0}),
+        _trial(0, 1, False, {"inserted": False, "insertion_time_s": 5.0, "peak_force_N": 7.0, "force_max_N": 9.0}),
+        _trial(0, 2, True, {"inserted": True, "insertion_time_s": 2.0, "peak_force_N": 4.0, "force_max_N": 1.0}),
+        _trial(1, 0, False, {}, error="RuntimeError: boom"),
+        _trial(1, 1, True, {"inserted": True, "insertion_time_s": 4.0, "peak_force_N": 2.0}),
+    ]
+    agg = aggregate(spec, trials)
+    a, b = agg
+    assert a["params"] == {"program": "a.task"} and a["n"] == 3 and a["errors"] == 0
+    assert a["success_rate"] == pytest.approx(2 / 3)
+    assert a["time_s"] == {"metric": "insertion_time_s", "mean": 1.5, "max": 2.0}  # successful trials only
+    assert a["peak_force_N"] == {"metric": "peak_force_N", "mean": pytest.approx(14 / 3), "max": 7.0}
+    assert a["metrics"]["inserted"] == {"rate": pytest.approx(2 / 3)}
+    assert a["metrics"]["peak_force_N"] == {"mean": pytest.approx(14 / 3), "min": 3.0, "max": 7.0}
+    assert a["force_bound_violation_N"] == {"mean": None, "max": None}
+    assert b["n"] == 2 and b["errors"] == 1 and b["success_rate"] == 0.5
+    assert b["metrics"]["peak_force_N"] == {"mean": 2.0, "min": 2.0, "max": 2.0}
+
+
+def test_aggregate_force_bound_violation_and_fallbacks() -> None:
+    spec = CampaignSpec("x", grid={"k": [1, 2]})
+    bound = {"f_min_N": 0.2, "f_max_N": 0.5}
+    trials = [
+        _trial(0, 0, True, {"force_min_N": 0.25, "force_max_N": 0.45}, params=bound, sim_time_s=2.0),
+        _trial(0, 1, False, {"force_min_N": 0.15, "force_max_N": 0.48}, params=bound, sim_time_s=2.0),
+        _trial(1, 0, False, {"force_min_N": 0.21, "force_max_N": 0.58}, params=bound, sim_time_s=1.0),
+        _trial(1, 1, True, {"force_bound_violation_N": 0.03}, sim_time_s=1.5),
+    ]
+    a, b = aggregate(spec, trials)
+    assert a["time_s"] == {"metric": "sim_time_s", "mean": 2.0, "max": 2.0}
+    assert a["peak_force_N"]["metric"] == "force_max_N" and a["peak_force_N"]["max"] == 0.48
+    assert a["force_bound_violation_N"]["max"] == pytest.approx(0.05)
+    assert a["force_bound_margin_N"]["min"] == pytest.approx(-0.05)
+    assert b["force_bound_violation_N"]["max"] == pytest.approx(0.08)  # 0.58 - 0.5 beats the reported 0.03
+    assert b["time_s"]["mean"] == 1.5
+
+
+# --------------------------------------------------------------- local runs
+GRID = ["--grid", "stiffness_N_m=1100,1800", "--grid", "f_min_N=0.2,0.6"]  # f_min 0.6 > f_max 0.5: raises
+
+
+@pytest.fixture(scope="module")
+def local_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
+    """A small local campaign with 2 workers through the CLI (8 trials, 4 of them raise in the worker)."""
+    path = tmp_path_factory.mktemp("campaign") / "local.json"
+    rc = main(["campaign", "force-bound", *GRID, "--trials", "2", *SHORT, "--set", "force_noise_N=0.01",
+               "--workers", "2", "--report", str(path), "--save-every", "2"])
+    assert rc == 0
+    return path, " ".join([*GRID, "--trials", "2", *SHORT, "--set", "force_noise_N=0.01"])
+
+
+def test_local_campaign_report_matches_its_trials(local_run: tuple[Path, str]) -> None:
+    path, _ = local_run
+    rep = json.loads(path.read_text())
+    assert rep["scenario"] == "force-bound" and rep["interrupted"] is False and rep["complete"] is True
+    c = rep["campaign"]
+    assert c["grid"] == {"stiffness_N_m": [1100.0, 1800.0], "f_min_N": [0.2, 0.6]}
+    assert c["trials"] == 2 and c["backend"] == "local" and c["workers"] == 2
+    assert c["started"] and c["finished"]
+    trials = rep["trials"]
+    assert [(t["cell"], t["trial"]) for t in trials] == [(c, t) for c in range(4) for t in range(2)]
+    # the worker-side exception is a failed trial with a one-line error, not a crash
+    for t in trials:
+        if t["params"]["f_min_N"] == 0.6:
+            assert t["success"] is False and "ConfigError" in t["error"] and "f_min < f_max" in t["error"]
+            assert "\n" not in t["error"] and "Traceback" not in t["error"]
+        else:
+            assert "error" not in t and t["success"] is True
+            assert t["params"]["duration_s"] == 0.5 and t["metrics"]["force_max_N"] <= 0.5 + 0.03
+    # two trials of a cell got different seeds, so different noise
+    assert trials[0]["params"]["seed"] != trials[1]["params"]["seed"]
+    assert trials[0]["metrics"]["final_force_N"] != trials[1]["metrics"]["final_force_N"]
+    # the aggregate is the aggregate of these trials
+    assert len(rep["aggregate"]) == 4
+    for a in rep["aggregate"]:
+        mine = [t for t in trials if t["cell"] == a["cell"]]
+        assert a["params"] == {k: mine[0]["params"][k] for k in ("stiffness_N_m", "f_min_N")}
+        assert a["n"] == len(mine) == 2
+        assert a["success_rate"] == sum(t["success"] for t in mine) / 2
+        assert a["errors"] == sum("error" in t for t in mine)
+        ok = [t for t in mine if "error" not in t]
+        if ok:
+            fmax = [t["metrics"]["force_max_N"] for t in ok]
+            assert a["peak_force_N"]["max"] == max(fmax)
+            assert a["peak_force_N"]["mean"] == pytest.approx(sum(fmax) / len(fmax))
+            viol = [max(0.0, t["params"]["f_min_N"] - t["metrics"]["force_min_N"],
+                        t["metrics"]["force_max_N"] - t["params"]["f_max_N"]) for t in ok]
+            assert a["force_bound_violation_N"]["max"] == pytest.approx(max(viol))
+            assert a["metrics"]["contact_lost"] == {"rate": 0.0}
+            assert a["metrics"]["force_min_N"]["min"] == min(t["metrics"]["force_min_N"] for t in ok)
+            assert a["time_s"] == {"metric": "sim_time_s", "mean": pytest.approx(0.5), "max": pytest.approx(0.5)}
+        else:
+            assert a["peak_force_N"]["max"] is None and a["metrics"] == {}
+
+
+def test_resume_completes_a_truncated_report_keeping_the_old_trials(local_run: tuple[Path, str],
+                                                                    tmp_path: Path,
+                                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    full_path, args = local_run
+    full = json.loads(full_path.read_text())
+    part = json.loads(full_path.read_text())
+    # an interruption after half the trials (out of order, as a pool finishes them)
+    kept = [part["trials"][i] for i in (0, 3, 5, 6)]
+    for t in kept:
+        t["marker"] = "from the first run"
+    part["trials"], part["interrupted"] = kept, True
+    path = tmp_path / "part.json"
+    path.write_text(json.dumps(part))
+    rc = main(["campaign", "force-bound", *args.split(), "--workers", "2", "--resume", str(path)])
+    assert rc == 0
+    assert "4 run now" in capsys.readouterr().out
+    rep = json.loads(path.read_text())  # written back to the --resume file
+    assert rep["interrupted"] is False and len(rep["trials"]) == 8 and rep["complete"]
+    assert rep["campaign"]["started"] == full["campaign"]["started"] and len(rep["campaign"]["resumed"]) == 1
+    by_key = {(t["cell"], t["trial"]): t for t in rep["trials"]}
+    for t in kept:  # untouched, byte for byte
+        assert by_key[(t["cell"], t["trial"])] == t
+    for t in full["trials"]:  # the re-run ones equal the first run's (same seeds, same noise)
+        assert _volatile_free({k: v for k, v in by_key[(t["cell"], t["trial"])].items() if k != "marker"}) \
+            == _volatile_free(t)
+    assert rep["aggregate"] == full["aggregate"]
+
+
+def test_resume_refuses_another_campaign(local_run: tuple[Path, str], capsys: pytest.CaptureFixture[str]) -> None:
+    path, args = local_run
+    before = path.read_text()
+    assert main(["campaign", "force-bound", *args.split(), "--trials", "3", "--resume", str(path)]) == 2
+    assert "different campaign" in capsys.readouterr().err
+    assert main(["campaign", "joint-limits", "--resume", str(path)]) == 2
+    assert "scenario 'force-bound'" in capsys.readouterr().err
+    assert path.read_text() == before
+    assert main(["campaign", "force-bound", "--resume", str(path.parent / "missing.json")]) == 2
+
+
+def test_ctrl_c_in_the_parent_loop_keeps_finished_trials_and_resumes(tmp_path: Path) -> None:
+    spec = parse_campaign("force-bound", ["stiffness_N_m=1300,1450,1600"], trials=2, sets=["duration_s=0.1"])
+    calls = []
+
+    def interrupting(scenario: str, cell: int, trial: int, params: dict[str, Any]) -> dict[str, Any]:
+        calls.append((cell, trial))
+        if len(calls) == 4:
+            raise KeyboardInterrupt
+        return run_trial(scenario, cell, trial, params)
+
+    path = tmp_path / "r.json"
+    res = run_campaign(spec, report_path=path, executor=InlineExecutor(spec.scenario, interrupting), save_every=100)
+    assert res.interrupted and res.ran == 3
+    rep = json.loads(path.read_text())
+    assert rep["interrupted"] is True and rep["complete"] is False and len(rep["trials"]) == 3
+    assert res.report == rep
+    again = run_campaign(spec, report_path=path, resume=rep, executor=InlineExecutor(spec.scenario))
+    assert not again.interrupted and again.ran == 3
+    final = json.loads(path.read_text())
+    assert final["interrupted"] is False and len(final["trials"]) == 6
+    assert final["trials"][:3] == rep["trials"]
+
+
+def test_sigint_to_the_cli_writes_the_report_and_exits_130(tmp_path: Path) -> None:
+    path = tmp_path / "sigint.json"
+    cmd = [sys.executable, "-m", "forceskills.cli", "campaign", "force-bound",
+           "--grid", "stiffness_N_m=1100,1300,1450,1600,1800", "--trials", "12", "--workers", "2",
+           "--report", str(path), "--save-every", "1"]
+    # a new session: the signal goes to the whole process group, as Ctrl-C in a terminal does
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and proc.poll() is None:
+            if path.exists() and len(json.loads(path.read_text())["trials"]) >= 2:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, "the campaign finished before it could be interrupted"
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err
+    rep = json.loads(path.read_text())
+    assert rep["interrupted"] is True and 2 <= len(rep["trials"]) < 60
+    assert "resume with" in err and f"--resume {path}" in err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err
+
+
+# ----------------------------------------------------------------------- ray
+def test_ray_backend_on_a_local_instance(tmp_path: Path) -> None:
+    ray = pytest.importorskip("ray", reason="ray is not installed (the optional extra forceskills[cluster])")
+    spec = parse_campaign("force-bound", ["stiffness_N_m=1100,1800"], trials=2, sets=["duration_s=0.5"])
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        res = run_campaign(spec, backend="ray", workers=2, report_path=tmp_path / "ray.json")
+    finally:
+        ray.shutdown()
+    rep = json.loads((tmp_path / "ray.json").read_text())
+    assert not res.interrupted and rep["campaign"]["backend"] == "ray"
+    assert len(rep["trials"]) == 4 and all(t["success"] and "error" not in t for t in rep["trials"])
+    inline = run_campaign(spec, executor=InlineExecutor(spec.scenario)).report
+    assert [_volatile_free(t) for t in rep["trials"]] == [_volatile_free(t) for t in inline["trials"]]
+
+
+def test_ray_missing_is_a_clear_error(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    assert main(["campaign", "force-bound", "--backend", "ray"]) == 2
+    assert "forceskills[cluster]" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------- plot
+def test_plot_writes_a_png_with_one_panel_per_value_of_the_third_key(tmp_path: Path) -> None:
+    from forceskills.analysis.campaign_plot import plot_success_map, success_grid
+
+    spec = parse_campaign("force-bound", ["stiffness_N_m=1100,1800", "force_noise_N=0,0.02", "speed_mm_s=5,10"],
+                          sets=["duration_s=0.5"])
+    rep = run_campaign(spec, executor=InlineExecutor(spec.scenario)).report
+    png = tmp_path / "map.png"
+    info = plot_success_map(rep, png)
+    assert png.read_bytes()[:8] == PNG_MAGIC and png.stat().st_size > 5000
+    assert (info["x"], info["y"], info["panel"]) == ("stiffness_N_m", "force_noise_N", "speed_mm_s")
+    assert info["panels"] == ["speed_mm_s = 5", "speed_mm_s = 10"]
+    data = success_grid(rep, "stiffness_N_m", "force_noise_N", "speed_mm_s")
+    assert len(data["panels"]) == 2
+    for pan in data["panels"]:
+        for yi, noise in enumerate(data["ys"]):
+            for xi, k in enumerate(data["xs"]):
+                cell = [a for a in rep["aggregate"] if a["params"] == {"stiffness_N_m": k, "force_noise_N": noise,
+                                                                        "speed_mm_s": pan["value"]}][0]
+                assert pan["rate"][yi][xi] == cell["success_rate"]
+                assert pan["peak"][yi][xi] == cell["peak_force_N"]["max"]
+
+
+def test_plot_from_the_cli(local_run: tuple[Path, str], tmp_path: Path) -> None:
+    path, args = local_run
+    png = tmp_path / "cli.png"
+    # a finished report: resuming runs nothing and draws the map
+    assert main(["campaign", "force-bound", *args.split(), "--resume", str(path),
+                 "--report", str(tmp_path / "copy.json"), "--plot", str(png)]) == 0
+    assert png.read_bytes()[:8] == PNG_MAGIC
+
+
+def test_plot_axes_prefer_offsets_and_program() -> None:
+    from forceskills.analysis.campaign_plot import choose_axes
+
+    assert choose_axes(["stiffness_N_m", "phi_offset_deg", "program", "x_offset_mm"]) == \
+        ("x_offset_mm", "phi_offset_deg", "program")
+    assert choose_axes(["program", "a", "b"]) == ("a", "b", "program")
+    assert choose_axes(["a", "b", "c"]) == ("a", "b", "c")
+    assert choose_axes(["a"]) == ("a", None, None)
+    assert choose_axes(["a", "b", "c"], "c,a") == ("c", "a", None)
+
+
+def test_plot_missing_matplotlib_is_a_clear_error(monkeypatch: pytest.MonkeyPatch,
+                                                  capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    rc = main(["campaign", "force-bound", "--grid", "stiffness_N_m=1300,1400", "--plot", str(tmp_path / "p.png")])
+    assert rc == 2 and "forceskills[plot]" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ progress
+def test_progress_line_counts_and_eta() -> None:
+    import io
+
+    buf = io.StringIO()
+    bar = cp.Progress(20, done=5, stream=buf)
+    for i in range(10):
+        bar.update({"success": i % 3 != 0})
+    line = bar.line()
+    assert line.startswith("[15/20]  75%") and "ok 6 failed 4" in line and "ETA" in line
+    assert buf.getvalue().count("\n") >= 2  # a line per 10 % when not on a terminal
+
+
+def test_bench_campaign_reports_trials_per_minute(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(cp, "BENCH_GRID", {"stiffness_N_m": [1300.0, 1600.0]})
+    monkeypatch.setattr(cp, "BENCH_TRIALS_PER_CELL", 1)
+    monkeypatch.setattr(cp, "BENCH_FIXED", {"duration_s": 0.1})
+    out = cp.bench_campaign(None)["campaign_throughput"]
+    assert out["scenario"] == "force-bound" and out["trials"] == 2
+    assert out["workers_1"] > 0 and out["workers_2"] > 0
+    from forceskills.analysis import bench
+
+    assert any(getattr(f, "__name__", "") == "bench_campaign" for f in bench.EXTRA_BENCHES)
