@@ -32,6 +32,7 @@ end when ``max_time_s`` ran out.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field, replace
 from typing import Any as AnyType, Callable, Sequence
 
@@ -211,6 +212,8 @@ class ExecutionResult:
     failures: int
     time: float = 0.0
     failure_reasons: dict[str, int] = field(default_factory=dict)
+    #: wall time of every controller step (for the report's cycle statistics)
+    cycle_times_s: list[float] = field(default_factory=list, repr=False)
 
     def to_dict(self) -> dict[str, AnyType]:
         """JSON-ready summary for scenario reports (``trace`` embedded as is)."""
@@ -253,6 +256,7 @@ class Executor:
         self.t_entry = 0.0
         self.cycles = 0
         self.failures = 0
+        self.cycle_times: list[float] = []
         self.failure_reasons: dict[str, int] = {}
         c = self.controller
         self.inputs = GuardInputs(np.zeros(c.m), c.x, c.xdot)
@@ -361,7 +365,9 @@ class Executor:
                 info.transitioned = True
                 if self.state.terminal or self.aborted:
                     break
+            t_step = time.perf_counter()
             res = c.step(q, v, mu)
+            self.cycle_times.append(time.perf_counter() - t_step)
             self.cycles += 1
             if not res.ok:
                 self.failures += 1
@@ -380,6 +386,7 @@ class Executor:
             failures=self.failures,
             time=float(cell.time) - t0,
             failure_reasons=dict(self.failure_reasons),
+            cycle_times_s=self.cycle_times,
         )
 
 
