@@ -127,8 +127,11 @@ class _Unit:
 class Checker:
     """Checks one program file (with its includes) and builds its Program."""
 
-    def __init__(self, file: str, read: Callable[[str], str] | None = None) -> None:
+    def __init__(self, file: str, read: Callable[[str], str] | None = None,
+                 overrides: dict[str, float] | None = None) -> None:
         self.file = file
+        #: parameter values set from outside (SI), e.g. a scenario's ``speed_mm_s``
+        self.overrides = dict(overrides or {})
         self.read = read or _read_file
         self.errors: list[Diagnostic] = []
         self.params: dict[str, _Param] = {}
@@ -173,6 +176,9 @@ class Checker:
         # definitions: evaluate all (also unused ones: their errors are errors)
         for name in list(self.params):
             self._param_value(name, None)
+        for name in sorted(set(self.overrides) - set(self.params)):
+            self.error((self.file, 1, 1), f"no parameter '{name}' to override; parameters: "
+                       f"{', '.join(sorted(self.params)) or 'none'}")
         for name in list(self.poses):
             self._pose(name)
         for name in list(self.skills):
@@ -315,6 +321,8 @@ class Checker:
                     got = None
             if got is not None:
                 p.value, p.dimension = got
+                if name in self.overrides:
+                    p.value = float(self.overrides[name])
             p.state = "done"
         if p.value is None or p.dimension is None:
             return None

@@ -29,9 +29,10 @@ def _sorted(diags: list[Diagnostic], main: str) -> list[Diagnostic]:
     return out
 
 
-def parse_program(text: str, filename: str = "<string>") -> Program:
-    """Check and build the program in ``text`` (includes resolved relative to ``filename``)."""
-    ch = Checker(filename)
+def parse_program(text: str, filename: str = "<string>", overrides: dict[str, float] | None = None) -> Program:
+    """Check and build the program in ``text`` (includes resolved relative to ``filename``).
+    ``overrides`` sets parameters by full name (``"ins.speed"``) in SI units."""
+    ch = Checker(filename, overrides=overrides)
     prog = ch.check_text(text)
     if ch.errors or prog is None:
         raise ProgramError(_sorted(ch.errors, filename) or [Diagnostic(filename, 1, 1, "invalid program")])
@@ -50,13 +51,14 @@ def _read(path: str) -> str | Diagnostic:
         return Diagnostic(path, 1, 1, f"cannot read file: {exc.strerror or exc}")
 
 
-def load_program(path: str | os.PathLike[str]) -> Program:
-    """Read, check and build the program in a ``.task`` file."""
+def load_program(path: str | os.PathLike[str], overrides: dict[str, float] | None = None) -> Program:
+    """Read, check and build the program in a ``.task`` file (``overrides`` as in
+    :func:`parse_program`)."""
     p = os.fspath(path)
     text = _read(p)
     if isinstance(text, Diagnostic):
         raise ProgramError([text])
-    return parse_program(text, p)
+    return parse_program(text, p, overrides)
 
 
 def check_file(path: str | os.PathLike[str]) -> list[Diagnostic]:
