@@ -61,7 +61,7 @@ _LIMIT_JOINT = int(mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT)
 #: --set keys the factory understands
 CELL_PARAMS = ("x_offset_mm", "y_offset_mm", "phi_offset_deg", "theta_offset_deg", "psi_offset_deg",
                "clearance_mm", "stiffness_N_m", "torque_noise_Nm", "q_noise_rad", "v_noise_rad_s", "rate_hz",
-               "seed", "cap_yaw_deg", "observer_gain", "friction_scale", "look")
+               "seed", "cap_yaw_deg", "observer_gain", "friction_scale", "look", "feedback")
 #: keys that belong to the scenario runner; accepted and ignored here
 RUNNER_PARAMS = ("speed_mm_s", "program", "robot")
 
@@ -166,7 +166,22 @@ class MujocoCell:
     def __init__(self, scene: ps.SceneBuild, controller: ReactiveForceController,
                  noise: NoiseParams | None = None, seed: int = 0, observer_gain: float | np.ndarray = 60.0,
                  friction_model: FrictionModel | None | str = "nominal", wrench_damping: float = 0.0,
-                 offsets: Mapping[str, float] | None = None, look: str = "auto", track_truth: bool = True) -> None:
+                 offsets: Mapping[str, float] | None = None, look: str = "auto", track_truth: bool = True,
+                 feedback: str = "command", resync_rad: float = 0.02) -> None:
+        if feedback not in ("command", "measured"):
+            raise ConfigError(f"feedback must be 'command' or 'measured', got '{feedback}'")
+        #: which joint state the controller integrates (34) from: its own last
+        #: command, as an external controller of a position-controlled robot
+        #: does (the IRC5 tracks it; the servo error is what presses on a
+        #: contact), or the measurement (re-seeding loses that error every
+        #: cycle and the robot can hardly build a contact force).
+        #: ``resync_rad``: the command is re-synchronised to the measurement
+        #: when they differ by more than this on any joint (a blocked arm).
+        self.feedback = feedback
+        self.resync_rad = float(resync_rad)
+        self.resyncs = 0
+        self._q_cmd: np.ndarray | None = None
+        self._v_cmd: np.ndarray | None = None
         self.scene = scene
         self.controller = controller
         self.ts = float(controller.ts)
@@ -468,6 +483,12 @@ class MujocoCell:
         np.take(d.qvel, self._dadr, out=Q[1])
         Q[2] = q_next
         Q[3] = v_next
+        if self.feedback == "command":
+            if self._q_cmd is None:
+                self._q_cmd, self._v_cmd = np.array(q_next, dtype=float), np.array(v_next, dtype=float)
+            else:
+                self._q_cmd[:] = q_next
+                self._v_cmd[:] = v_next
         np.matmul(self._hp, Q, out=self._qr)
         np.matmul(self._hv, Q, out=self._vr_raw)
         np.multiply(self._vr_raw, self.kd, out=self._vr)
@@ -627,6 +648,13 @@ class MujocoCell:
             r = self.observer.r
         self.estimator.estimate(self._stack.evaluate(q), r, out=self._mu)
         self.wall_time += _time.perf_counter() - t0
+        if self._q_cmd is not None:
+            assert self._v_cmd is not None
+            if float(np.max(np.abs(self._q_cmd - q))) > self.resync_rad:
+                self._q_cmd[:] = q
+                self._v_cmd[:] = v
+                self.resyncs += 1
+            return self._q_cmd, self._v_cmd, self._mu
         return q, v, self._mu
 
     @property
@@ -1008,6 +1036,7 @@ def make_pipette_cell(phase: str = "insertion", params: Mapping[str, Any] | None
     offsets = {k: float(p[k]) for k in ("x_offset_mm", "y_offset_mm", "phi_offset_deg", "theta_offset_deg",
                                         "psi_offset_deg") if k in p}
     cell = MujocoCell(scene, controller, noise=noise, seed=seed, observer_gain=float(p.get("observer_gain", 60.0)),
-                      offsets=offsets, look=str(p.get("look", "auto")), **kwargs)
+                      offsets=offsets, look=str(p.get("look", "auto")),
+                      feedback=str(p.get("feedback", "command")), **kwargs)
     cell.info["params"] = dict(p)
     return cell

@@ -247,6 +247,13 @@ class PhysicsParams:
     timestep: float = 0.001
     #: solver reference (time constant, damping ratio) and impedance of part contacts and grasp welds
     part_solref: tuple[float, float] = (0.002, 1.0)
+    #: the grasp welds are soft: a plastic part held by two fingertips yields a
+    #: little (lateral sag of the 4 g plunger under gravity well under 1 mm).
+    #: With rigid welds (0.002 s) the follower's admittance, (A.7)-tuned for
+    #: plastic parts, met a rigid bore through a rigid grasp (K_env far above
+    #: 2·D/Ts = 7500 N/m) and oscillated laterally at up to 0.4 m/s; with
+    #: 0.01 s the insertion completes as in the paper (docs/simulation.md).
+    grasp_solref: tuple[float, float] = (0.01, 1.0)
     part_solimp: tuple[float, float, float] = (0.99, 0.999, 0.0005)
     weld_solimp: tuple[float, float, float] = (0.999, 0.999, 0.001)
     part_friction: float = 0.25  # plastic on plastic
@@ -843,7 +850,7 @@ def build_pipette_scene(phase: str = "insertion", clearance_mm: float = 0.3, sti
         eq = _sub(root, "equality")
         for side, part in GRASPS:
             _sub(eq, "weld", name=f"grasp_{side}_{part}", body1=GRIPPER_BODY[side], body2=part, active="false",
-                 solref=list(phys.part_solref), solimp=list(phys.weld_solimp) + [0.5, 2.0])
+                 solref=list(phys.grasp_solref), solimp=list(phys.weld_solimp) + [0.5, 2.0])
     # ---- cameras
     work = T_body.translation
     _lookat(wb, "overview", [work[0] + 0.75, work[1] - 0.55, work[2] + 0.45], [work[0] - 0.05, work[1] - 0.05,

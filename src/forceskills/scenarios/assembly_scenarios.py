@@ -1,0 +1,323 @@
+"""The paper's experiments on the simulated YuMi (sections 6-8): ``peg-in-hole``, ``cap-rotation``, ``pipette``.
+
+Each runs a shipped ``.task`` program (or ``program=FILE.task``) unchanged on
+the MuJoCo pipette cell (``sim/mujoco_cell.py``): physics at 1 kHz, the
+IRC5-like joint servo, the controller at ``rate_hz``, and the wrench
+estimated by the momentum observer (42)-(44). The true contact wrench from
+MuJoCo is recorded beside the estimate for the metrics only.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from forceskills.errors import ConfigError
+from forceskills.scenarios.registry import Param, RunOptions, Scenario, ScenarioOutcome, register
+
+EXAMPLES = Path(__file__).resolve().parents[3] / "examples"
+
+PROGRAMS = {
+    "peg-in-hole": "plunger_insertion.task",
+    "cap-rotation": "cap_rotation.task",
+    "pipette": "pipette.task",
+}
+PHASES = {"peg-in-hole": "insertion", "cap-rotation": "cap", "pipette": "full"}
+#: generous limits of simulated time per scenario (the programs' timeouts end earlier)
+MAX_TIME = {"peg-in-hole": 20.0, "cap-rotation": 90.0, "pipette": 150.0}
+
+#: state names by role, as the shipped programs spell them (plunger_insertion.task /
+#: cap_rotation.task, and pipette.task); a custom program that wants these metrics uses them too
+INSERT = ("insert",)
+INSERT_STOP = ("stopping", "stop_insertion")
+INSERT_RELEASE = ("release", "release_plunger")
+SCREW = ("screw",)
+SCREW_STOP = ("stopping", "stop_rotation")
+SCREW_RELEASE = ("release", "release_cap")
+
+
+def _program_path(name: str, p: dict[str, Any]) -> Path:
+    if p.get("program"):
+        path = Path(str(p["program"]))
+        if not path.is_file():
+            raise ConfigError(f"program: no such file '{path}'")
+        return path
+    path = EXAMPLES / PROGRAMS[name]
+    if not path.is_file():
+        raise ConfigError(f"the shipped program {path} is missing (run from a source checkout)")
+    return path
+
+
+def _overrides(name: str, p: dict[str, Any]) -> dict[str, float]:
+    """Scenario keys that set program parameters (SI)."""
+    out: dict[str, float] = {}
+    if name in ("peg-in-hole", "pipette") and p.get("speed_mm_s") is not None and not p.get("program"):
+        out["ins.speed"] = float(p["speed_mm_s"]) / 1000.0
+    return out
+
+
+class _Recorder:
+    """Per-cycle time series of the run, preallocated in chunks."""
+
+    def __init__(self, cell: Any, controller: Any) -> None:
+        self.cell = cell
+        c = controller
+        self.ix = [c.axis(f"rel.{k}") for k in ("x", "y", "z")]
+        self.itz = c.axis("rel.psi")
+        self.rows: list[tuple[float, ...]] = []
+        self.states: list[str] = []
+
+    def __call__(self, info: Any) -> None:
+        cell = self.cell
+        c = cell.controller
+        mu = info.mu
+        true = cell.true_wrench()
+        ix = self.ix
+        self.rows.append((
+            info.t,
+            mu[ix[0]], mu[ix[1]], mu[ix[2]], mu[self.itz],
+            true[ix[0]], true[ix[1]], true[ix[2]], true[self.itz],
+            c.xdot[ix[0]], c.xdot[ix[1]], c.xdot[ix[2]], c.xdot[self.itz],
+        ))
+        self.states.append(info.state)
+
+    def series(self) -> dict[str, np.ndarray]:
+        a = np.array(self.rows) if self.rows else np.zeros((0, 13))
+        names = ("t", "Fx_est_N", "Fy_est_N", "Fz_est_N", "Tz_est_Nm", "Fx_true_N", "Fy_true_N", "Fz_true_N",
+                 "Tz_true_Nm", "vx_mm_s", "vy_mm_s", "vz_mm_s", "wz_rad_s")
+        out = {n: a[:, i].copy() for i, n in enumerate(names)}
+        for k in ("vx_mm_s", "vy_mm_s", "vz_mm_s"):
+            out[k] *= 1000.0
+        return out
+
+
+def _entries(trace: list[dict[str, Any]], states: tuple[str, ...]) -> list[float]:
+    return [float(e["t"]) for e in trace if e["state"] in states]
+
+
+def _insertion_metrics(trace: list[dict[str, Any]], s: dict[str, np.ndarray], states: list[str],
+                       success: bool) -> dict[str, Any]:
+    """Metrics of the insertion phase: time from the first compliant insertion
+    to the last stop that led to the release (the paper's ~1.25 s)."""
+    ins = _entries(trace, INSERT)
+    stop = _entries(trace, INSERT_STOP)
+    rel = _entries(trace, INSERT_RELEASE)
+    if set(INSERT_STOP) & set(SCREW_STOP) and _entries(trace, SCREW):  # pipette: only stops before the screw
+        stop = [t for t in stop if t < min(_entries(trace, SCREW))]
+    # inserted: the release of the plunger was reached and the run went on past it
+    after = [e for e in trace if rel and e["t"] > rel[0]]
+    inserted = bool(rel) and bool(after) and not (after[0]["state"] in ("failed",) and not success)
+    t_ins = float("nan")
+    if ins and rel:
+        last_stop = max([t for t in stop if t <= rel[0]], default=float("nan"))
+        t_ins = last_stop - ins[0]
+    mask = np.isin(np.array(states), INSERT + INSERT_STOP) if states else np.zeros(0, dtype=bool)
+    if _entries(trace, SCREW):  # pipette: the insertion's compliant phases only
+        mask &= s["t"] < min(_entries(trace, SCREW))
+    f_true = np.stack([s["Fx_true_N"], s["Fy_true_N"], s["Fz_true_N"]], axis=1) if len(s["t"]) else np.zeros((0, 3))
+    f_est = np.stack([s["Fx_est_N"], s["Fy_est_N"], s["Fz_est_N"]], axis=1) if len(s["t"]) else np.zeros((0, 3))
+    peak = float(np.linalg.norm(f_true[mask], axis=1).max()) if mask.any() else 0.0
+    err = f_est[mask] - f_true[mask]
+    rmse = float(np.sqrt(np.mean(np.sum(err**2, axis=1)))) if mask.any() else float("nan")
+    rmse_z = float(np.sqrt(np.mean(err[:, 2] ** 2))) if mask.any() else float("nan")
+    resumes = sum(1 for i, e in enumerate(trace) if e["state"] == "insert" and i > 0
+                  and trace[i - 1]["state"] == "stopping")
+    return {"inserted": inserted, "insertion_time_s": t_ins, "peak_force_N": peak,
+            "force_estimate_rmse_N": rmse, "force_estimate_rmse_z_N": rmse_z, "insertion_resumes": resumes}
+
+
+def _cap_metrics(trace: list[dict[str, Any]], s: dict[str, np.ndarray], states: list[str], success: bool,
+                 cell: Any, screw_min: float, screw_max: float) -> dict[str, Any]:
+    screw = np.isin(np.array(states), SCREW) if states else np.zeros(0, dtype=bool)
+    t_screw = _entries(trace, SCREW)
+    stops = [t for t in _entries(trace, SCREW_STOP) if t_screw and t > t_screw[0]]
+    # fastened: the torque guard ended the rotation and the program went on to the release
+    fastened = bool(stops) and bool([t for t in _entries(trace, SCREW_RELEASE) if t > stops[0]])
+    if screw.any():
+        fz = s["Fz_true_N"][screw]  # rel.z: +z presses the cap on (direction +1): F = -mu
+        F = -fz
+        fmin, fmax = float(F.min()), float(F.max())
+        lost = bool(np.any(F <= 0.0))
+        est = -s["Fz_est_N"][screw]
+        rmse = float(np.sqrt(np.mean((est - F) ** 2)))
+    else:
+        fmin = fmax = float("nan")
+        lost = False
+        rmse = float("nan")
+    tz = s["Tz_true_Nm"]
+    peak_t = float(np.abs(tz[screw]).max()) if screw.any() else 0.0
+    out = {"fastened": fastened, "contact_lost": lost, "force_min_N": fmin, "force_max_N": fmax,
+           "peak_torque_Nm": peak_t, "screw_force_estimate_rmse_N": rmse,
+           "force_margin_low_N": fmin - screw_min if screw.any() else float("nan"),
+           "force_margin_high_N": screw_max - fmax if screw.any() else float("nan")}
+    angle = getattr(cell, "cap_angle_deg", None)
+    if callable(angle):
+        out["cap_turn_deg"] = float(angle())
+    return out
+
+
+def _make_cell(name: str, p: dict[str, Any]) -> Any:
+    try:
+        from forceskills.sim.mujoco_cell import make_pipette_cell
+    except ImportError as exc:  # pragma: no cover
+        raise ConfigError(f"the MuJoCo cell is not available: {exc}") from None
+    cell_keys = {k: v for k, v in p.items() if k not in ("program", "speed_mm_s", "robot", "max_time_s")}
+    if p.get("robot", "yumi") == "panda":
+        from forceskills.sim import mujoco_cell
+
+        make_panda = getattr(mujoco_cell, "make_panda_cell", None)
+        if make_panda is None:
+            raise ConfigError("robot=panda: the Panda peg-in-hole cell is not available in this build")
+        return make_panda(cell_keys)
+    return make_pipette_cell(PHASES[name], cell_keys, seed=int(p.get("seed", 0)))
+
+
+def _video(cell: Any, options: RunOptions) -> Callable[[], str]:
+    """Start recording if asked; returns a finisher that writes the file and says what happened."""
+    if not options.video:
+        return lambda: ""
+    try:
+        cell.start_recording(fps=25.0)
+    except Exception as exc:  # RenderingUnavailable and GL errors
+        msg = f"video not written: rendering is not available here ({exc})"
+        return lambda: msg
+
+    def finish() -> str:
+        frames = cell.stop_recording()
+        try:
+            import imageio.v2 as imageio
+        except ImportError:
+            return "video not written: it needs imageio and imageio-ffmpeg (pip install 'forceskills[video]')"
+        try:
+            imageio.mimwrite(options.video, frames, fps=25, macro_block_size=8)
+        except Exception as exc:  # noqa: BLE001 - report, do not crash the run
+            return f"video not written: {exc}"
+        return f"{options.video} ({len(frames)} frames at 25 fps)"
+
+    return finish
+
+
+def _viewer(cell: Any, options: RunOptions) -> Callable[[], None]:
+    if not options.viewer:
+        return lambda: None
+    import os
+
+    if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
+        raise ConfigError("--viewer needs a display (DISPLAY is not set); use --video FILE.mp4 instead")
+    import mujoco.viewer
+
+    handle = mujoco.viewer.launch_passive(cell.model, cell.data)
+    cell.add_hook(lambda c: handle.sync(), every=10)
+    return handle.close
+
+
+def _plot_factory(name: str, p: dict[str, Any]) -> Callable[[str, dict[str, Any], ScenarioOutcome], None]:
+    def plot(path: str, report: dict[str, Any], out: ScenarioOutcome) -> None:
+        from forceskills.analysis.plots import plot_run
+
+        s = out.series
+        panels: list[list[str]] = []
+        lines: list[tuple[str, float, str]] = []
+        if name in ("peg-in-hole", "pipette"):  # Fig. 8: follower force and TCP velocity
+            panels += [["Fx_est_N", "Fy_est_N", "Fz_est_N", "Fz_true_N"], ["vx_mm_s", "vy_mm_s", "vz_mm_s"]]
+            lines += [("Fz_est_N", 1.0, "F_z up 1 N"), ("Fz_est_N", -1.0, ""), ("Fz_est_N", 0.5, "F_z down 0.5 N"),
+                      ("Fz_est_N", -0.5, "")]
+        if name in ("cap-rotation", "pipette"):  # Fig. 10: force along the screwing axis, torque
+            s["Fc_est_N"] = -s["Fz_est_N"]
+            s["Fc_true_N"] = -s["Fz_true_N"]
+            panels += [["Fc_est_N", "Fc_true_N"], ["Tz_est_Nm", "Tz_true_Nm"]]
+            lines += [("Fc_est_N", 0.2, "F_min"), ("Fc_est_N", 0.5, "F_max"), ("Tz_est_Nm", 0.05, "|tau_z| 0.05 Nm"),
+                      ("Tz_est_Nm", -0.05, "")]
+        plot_run(path, report, s, lines, panels,
+                 title=f"{name}: {'PASS' if report['success'] else 'FAIL'} (estimated and true wrench, state bands)")
+
+    return plot
+
+
+def _run(name: str, p: dict[str, Any], options: RunOptions) -> ScenarioOutcome:
+    from forceskills.skills.executor import run as run_program
+    from forceskills.skills.language import load_program
+
+    path = _program_path(name, p)
+    program = load_program(path, _overrides(name, p))
+    cell = _make_cell(name, p)
+    finish_video = _video(cell, options)
+    close_viewer = _viewer(cell, options)
+    rec = _Recorder(cell, cell.controller)
+    max_time = float(p.get("max_time_s") or MAX_TIME[name])
+    every = max(1, int(round(0.25 / cell.ts)))
+    t_wall = time.perf_counter()
+
+    def on_cycle(info: Any) -> None:
+        rec(info)
+        if options.progress is not None and info.cycle % every == 0:
+            options.progress(info.t, max_time, info.state)
+
+    try:
+        result = run_program(program, cell, max_time, on_cycle=on_cycle)
+    finally:
+        close_viewer()
+    wall = time.perf_counter() - t_wall
+    video_msg = finish_video()
+    s = rec.series()
+    trace = result.trace
+    metrics: dict[str, Any] = {"program": str(path), "final_state": result.final_state}
+    if name in ("peg-in-hole", "pipette"):
+        metrics.update(_insertion_metrics(trace, s, rec.states, result.success))
+    if name in ("cap-rotation", "pipette"):
+        metrics.update(_cap_metrics(trace, s, rec.states, result.success, cell, 0.2, 0.5))
+    if name == "pipette":
+        metrics["assembled"] = bool(result.success and metrics.get("inserted") and metrics.get("fastened"))
+    metrics["real_time_factor"] = float(cell.time / wall) if wall > 0 else math.inf
+    metrics["qp_failure_reasons"] = dict(result.failure_reasons)
+    look = cell.info.get("look_and_move")
+    extra: dict[str, Any] = {"_plot": _plot_factory(name, p), "look_and_move": look}
+    if video_msg:
+        extra["video"] = video_msg
+    success = bool(result.success)
+    cell.close()
+    return ScenarioOutcome(success, metrics, trace, result.cycle_times_s, result.failures, cell.time,
+                           extra=extra, series=s)
+
+
+_COMMON = (
+    Param("x_offset_mm", 0.0, "mm", "offset of the approach pose along x", float, -20.0, 20.0),
+    Param("y_offset_mm", 0.0, "mm", "offset of the approach pose along y", float, -20.0, 20.0),
+    Param("phi_offset_deg", 0.0, "deg", "offset of the approach pose about x (phi)", float, -20.0, 20.0),
+    Param("theta_offset_deg", 0.0, "deg", "offset of the approach pose about y (theta)", float, -20.0, 20.0),
+    Param("psi_offset_deg", 0.0, "deg", "bayonet misalignment of the cap (psi)", float, -180.0, 180.0),
+    Param("clearance_mm", 0.3, "mm", "diametral clearance plunger/bore", float, 0.05, 2.0),
+    Param("stiffness_N_m", 1450.0, "N/m", "contact stiffness along the screwing axis", float, 100.0, 20000.0),
+    Param("speed_mm_s", 75.0, "mm/s", "insertion speed (the program's ins.speed)", float, 1.0, 200.0),
+    Param("torque_noise_Nm", 0.01, "Nm", "std of the motor-torque measurement noise", float, 0.0, 1.0),
+    Param("rate_hz", 250.0, "Hz", "controller rate (250, 500 or 1000)", float, 250.0, 1000.0),
+    Param("seed", 0, "", "noise seed", int, 0, 2**31),
+    Param("program", "", "", "a .task file to run instead of the shipped program", str),
+    Param("max_time_s", 0.0, "s", "limit of simulated time (0: the scenario's default)", float, 0.0, 3600.0),
+)
+
+register(Scenario(
+    "peg-in-hole",
+    "phase 1 (section 6): the YuMi inserts the plunger into the pipette body (examples/plunger_insertion.task)",
+    _COMMON + (Param("robot", "yumi", "", "the robot", str, choices=("yumi", "panda")),),
+    lambda p, o: _run("peg-in-hole", p, o),
+    renders=True,
+))
+register(Scenario(
+    "cap-rotation",
+    "phase 2 (section 7): force-constrained rotation of the bayonet cap (examples/cap_rotation.task)",
+    _COMMON,
+    lambda p, o: _run("cap-rotation", p, o),
+    renders=True,
+))
+register(Scenario(
+    "pipette",
+    "section 8: insertion, cap grasp, look-and-move alignment, cap rotation (examples/pipette.task)",
+    _COMMON,
+    lambda p, o: _run("pipette", p, o),
+    renders=True,
+))
