@@ -253,14 +253,24 @@ def test_robust_bound_on_the_boundary_is_minus_gamma() -> None:
     assert a_lo - ROW_MARGIN == pytest.approx(b.gamma, rel=1e-9)
 
 
-def test_certain_overforce_retreats_at_gamma() -> None:
-    """Every vertex above F_max: the paper's rule, ξ̈ ≤ −γx."""
+def test_a_vertex_outside_retreats_at_gamma() -> None:
+    """The paper's rule (32), (37): a vertex on or beyond F_max gives ξ̈ ≤ −γx,
+    for a certain over-force and for a noisy vertex alike; inside, the row is loose."""
     b = ForceBound(0.2, 0.5, 1300.0, 1600.0, gamma=0.05, noise=0.02)
     _, a_hi = robust_acceleration_bounds(0.6, 0.0, TS, b)
     assert a_hi == pytest.approx(-b.gamma - ROW_MARGIN)
-    # one noisy vertex outside only: not worse, but no forced retreat
-    _, a_hi2 = robust_acceleration_bounds(0.49, 0.0, TS, b)
-    assert -b.gamma < a_hi2 <= 1e-9
+    _, a_hi2 = robust_acceleration_bounds(0.49, 0.0, TS, b)  # the +0.02 N vertex is outside
+    assert a_hi2 == pytest.approx(-b.gamma - ROW_MARGIN)
+    _, a_hi3 = robust_acceleration_bounds(0.40, 0.0, TS, b)  # every vertex inside
+    assert a_hi3 > 0.0
+
+
+def test_conflicting_bounds_let_the_upper_one_win() -> None:
+    b = ForceBound(0.2, 0.5, 1300.0, 1600.0, gamma=0.05, noise=0.1)
+    a_lo, a_hi = robust_acceleration_bounds(0.35, 0.0, TS, b)  # both ±0.1 N... 0.45 and 0.25: inside
+    assert a_lo <= a_hi
+    a_lo, a_hi = robust_acceleration_bounds(0.35, 2e-3, TS, b)  # approaching fast: upper outside
+    assert a_lo <= a_hi and a_hi <= -b.gamma
 
 
 @pytest.mark.parametrize(

@@ -55,4 +55,4 @@ def test_fig6_mode_tables() -> None:
     names = [s.name for s in full.states]
     assert names[:4] == ["approach_insertion", "insert", "stop_insertion", "release_plunger"]
     assert names.index("grasp_cap") < names.index("align_cap") < names.index("cap_contact")
-    assert {p.name for p in full.poses} == {"appr_ins", "cap_pregrasp", "cap_grasp", "cap_lift", "cap_aligned"}
+    assert {p.name for p in full.poses} == {"appr_ins", "cap_pregrasp", "cap_grasp", "cap_lift", "cap_aligned", "cap_approach"}

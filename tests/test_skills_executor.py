@@ -391,7 +391,7 @@ def test_shipped_cap_rotation_runs_on_the_kinematic_cell(rig: Rig) -> None:
     springs = [SpringContact(axis=c.axis("rel.z"), x0=x0[2] + 0.0004, stiffness=1500.0),
                SpringContact(axis=c.axis("rel.psi"), x0=x0[5], stiffness=0.5, two_sided=True)]
     cell = KinematicCell(c, rig.q0, contacts=springs)
-    cell.poses["appr_cap"] = dict(zip(COMPS6.split(), x0))
+    cell.poses["cap_aligned"] = dict(zip(COMPS6.split(), x0))
     res = run(prog, cell, 6.0)
     assert res.success, res.trace
     assert [e["state"] for e in res.trace] == ["approach", "contact", "screw", "stopping", "release", "done"]

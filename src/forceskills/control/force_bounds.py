@@ -26,18 +26,15 @@ chattering, and the bound holds for every K in [K_min, K_max], every noise
 and model error in their boxes.
 
 A vertex can lie *outside* the invariant set while the true state is inside
-(a noisy measurement near a bound): no input brings it back in one cycle.
-Such a vertex is only required not to get worse, Φ_v(k+1) ≤ max(0, Φ_v(k)).
-This keeps the *true* state invariant: with the truth's stiffness, the
-change of Φ over one cycle does not depend on the force offset, and the
-noise vertex on the bound's side lies beyond the truth; so Φ_true(k+1) ≤ 0
-whenever Φ_true(k) ≤ 0, for every K in [K_min, K_max] (the change is
-linear in K). When *every* vertex is outside, the true state certainly is,
-and the paper's rule applies: brake (retreat) at γx, ξ̈ ≤ −γx (32), (37).
-Otherwise braking at γx always satisfies the relaxed conditions, so
-a_hi ≥ −γx and a_lo ≤ +γx (clamped there as well, for the model-error
-box), and the two bounds conflict only when the band is narrower than the
-uncertainty.
+(a noisy measurement near a bound), or the state can enter a skill from
+outside (a force bound switched on at the switching force). A vertex that
+is outside may not get worse, Φ_v(k+1) ≤ max(0, Φ_v(k)), and the paper's rule
+applies (32), (37): retreat at γx (ξ̈ ≤ −γx; ξ̈ ≥ +γx for F_min), which
+brings the state back in. With the truth's stiffness the change of Φ over a
+cycle does not depend on the force offset, so the true state stays
+invariant for every K in [K_min, K_max] (the change is linear in K). When
+both sides have a vertex outside (a band narrow for the uncertainty) the
+upper bound wins: a lost contact is recoverable, a broken part is not.
 """
 
 from __future__ import annotations
@@ -121,8 +118,10 @@ def robust_acceleration_bounds(F: float, xi_dot: float, ts: float, bound: ForceB
     over_hi = np.maximum(0.0, Fv + toward - bound.f_max)
     w_hi = max_next_rate(bound.f_max - base + over_hi, cap, ts)
     a_hi = max(float(np.min((w_hi - v2 - K * xi_dot) / (K * ts))), -bound.gamma)
-    if np.all(over_hi > 0.0):
-        # every vertex outside: the true state certainly is; brake at γx (32), (37)
+    if np.any(over_hi > 0.0):
+        # a vertex outside (on or beyond the boundary): the paper's rule (32),
+        # (37), retreat at γx, so a state that entered from outside (a skill
+        # switching at the bound) is brought back in
         a_hi = min(a_hi, -bound.gamma)
     a_hi -= ROW_MARGIN
     if not lower_active:
@@ -130,6 +129,11 @@ def robust_acceleration_bounds(F: float, xi_dot: float, ts: float, bound: ForceB
     over_lo = np.maximum(0.0, bound.f_min - Fv + away)
     w_lo = -max_next_rate(base - bound.f_min + over_lo, cap, ts)
     a_lo = min(float(np.max((w_lo - v2 - K * xi_dot) / (K * ts))), bound.gamma)
-    if np.all(over_lo > 0.0):
+    if np.any(over_lo > 0.0):
         a_lo = max(a_lo, bound.gamma)
-    return a_lo + ROW_MARGIN, a_hi
+    a_lo += ROW_MARGIN
+    if a_lo > a_hi:
+        # both sides have a vertex outside (a band narrow for the uncertainty):
+        # the upper bound wins, a lost contact is recoverable, a broken part is not
+        a_lo = a_hi
+    return a_lo, a_hi

@@ -4,8 +4,10 @@ Every cycle the generator is re-seeded from the current state of motion of
 the task ("a new trajectory from the current state of motion to the target
 state of motion", 3.1) and returns the state one sample ahead,
 (x_gen_{k+1}, ẋ_gen_{k+1}). Components in P mode use Ruckig's position
-interface, components in V mode its velocity interface; the components are
-not synchronised (each is its own 1-DoF problem, one Ruckig call for all).
+interface, components in V mode its velocity interface. The P components are
+time-synchronised (they reach their targets together, so a move from rest is
+a straight line in task space and a multi-axis approach does not drop one
+axis first into a part); the V components are not.
 The seed is chosen by the controller (``docs/admittance.md``: compliant
 components are seeded with the measured velocity minus the admittance's own).
 """
@@ -25,9 +27,10 @@ class TrajectoryGenerator:
         self._otg = Ruckig(m, ts)
         self._inp = InputParameter(m)
         self._out = OutputParameter(m)
-        self._inp.synchronization = Synchronization.No
+        self._inp.synchronization = Synchronization.Time
         self._interfaces = [ControlInterface.Position] * m
         self._inp.per_dof_control_interface = list(self._interfaces)
+        self._inp.per_dof_synchronization = [Synchronization.Time] * m
         self._vmode = np.zeros(m, dtype=bool)
         self._zeros = np.zeros(m)
         self._tp = np.zeros(m)
@@ -60,6 +63,10 @@ class TrajectoryGenerator:
             self._interfaces = [ControlInterface.Velocity if vm else ControlInterface.Position
                                 for vm in velocity_mode]
             inp.per_dof_control_interface = list(self._interfaces)
+            # position targets arrive together (a straight line in task space when
+            # they start at rest); velocity targets each on their own
+            inp.per_dof_synchronization = [Synchronization.No if vm else Synchronization.Time
+                                           for vm in velocity_mode]
         # Ruckig wants current velocities/accelerations that respect the limits
         # only for position targets; it brakes on its own otherwise.
         inp.current_position = x

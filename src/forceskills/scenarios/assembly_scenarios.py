@@ -38,6 +38,8 @@ INSERT_RELEASE = ("release", "release_plunger")
 SCREW = ("screw",)
 SCREW_STOP = ("stopping", "stop_rotation")
 SCREW_RELEASE = ("release", "release_cap")
+#: the entry transient of the force-constrained rotation excluded from the *_settled metrics
+ENTRY_S = 0.1
 
 
 def _program_path(name: str, p: dict[str, Any]) -> Path:
@@ -82,13 +84,14 @@ class _Recorder:
             mu[ix[0]], mu[ix[1]], mu[ix[2]], mu[self.itz],
             true[ix[0]], true[ix[1]], true[ix[2]], true[self.itz],
             c.xdot[ix[0]], c.xdot[ix[1]], c.xdot[ix[2]], c.xdot[self.itz],
+            cell.spring_force(),
         ))
         self.states.append(info.state)
 
     def series(self) -> dict[str, np.ndarray]:
-        a = np.array(self.rows) if self.rows else np.zeros((0, 13))
+        a = np.array(self.rows) if self.rows else np.zeros((0, 14))
         names = ("t", "Fx_est_N", "Fy_est_N", "Fz_est_N", "Tz_est_Nm", "Fx_true_N", "Fy_true_N", "Fz_true_N",
-                 "Tz_true_Nm", "vx_mm_s", "vy_mm_s", "vz_mm_s", "wz_rad_s")
+                 "Tz_true_Nm", "vx_mm_s", "vy_mm_s", "vz_mm_s", "wz_rad_s", "F_bayonet_N")
         out = {n: a[:, i].copy() for i, n in enumerate(names)}
         for k in ("vx_mm_s", "vy_mm_s", "vz_mm_s"):
             out[k] *= 1000.0
@@ -124,8 +127,8 @@ def _insertion_metrics(trace: list[dict[str, Any]], s: dict[str, np.ndarray], st
     err = f_est[mask] - f_true[mask]
     rmse = float(np.sqrt(np.mean(np.sum(err**2, axis=1)))) if mask.any() else float("nan")
     rmse_z = float(np.sqrt(np.mean(err[:, 2] ** 2))) if mask.any() else float("nan")
-    resumes = sum(1 for i, e in enumerate(trace) if e["state"] == "insert" and i > 0
-                  and trace[i - 1]["state"] == "stopping")
+    resumes = sum(1 for i, e in enumerate(trace) if e["state"] in INSERT and i > 0
+                  and trace[i - 1]["state"] in INSERT_STOP)
     return {"inserted": inserted, "insertion_time_s": t_ins, "peak_force_N": peak,
             "force_estimate_rmse_N": rmse, "force_estimate_rmse_z_N": rmse_z, "insertion_resumes": resumes}
 
@@ -138,20 +141,33 @@ def _cap_metrics(trace: list[dict[str, Any]], s: dict[str, np.ndarray], states: 
     # fastened: the torque guard ended the rotation and the program went on to the release
     fastened = bool(stops) and bool([t for t in _entries(trace, SCREW_RELEASE) if t > stops[0]])
     if screw.any():
-        fz = s["Fz_true_N"][screw]  # rel.z: +z presses the cap on (direction +1): F = -mu
-        F = -fz
+        # the true contact force along the screwing axis: the force in the
+        # bayonet's spring (the wrench at the TCP also carries the cap's weight)
+        F = s["F_bayonet_N"][screw]
         fmin, fmax = float(F.min()), float(F.max())
         lost = bool(np.any(F <= 0.0))
-        est = -s["Fz_est_N"][screw]
+        est = -s["Fz_est_N"][screw]  # rel.z presses the cap on (direction +1): F = -mu
         rmse = float(np.sqrt(np.mean((est - F) ** 2)))
+        bias = float(np.mean(est - F))
+        # the rotation starts at the switching force, which the paper sets at
+        # F_max: the force is also reported after that entry transient
+        ts = s["t"][screw]
+        settled = ts >= ts[0] + ENTRY_S
+        fmax_settled = float(F[settled].max()) if settled.any() else float("nan")
+        fmin_settled = float(F[settled].min()) if settled.any() else float("nan")
+        over = ts[F > screw_max]
+        entry_over = float(over.max() - ts[0] + cell.ts) if over.size else 0.0
     else:
         fmin = fmax = float("nan")
         lost = False
-        rmse = float("nan")
+        rmse = bias = fmax_settled = fmin_settled = float("nan")
+        entry_over = 0.0
     tz = s["Tz_true_Nm"]
     peak_t = float(np.abs(tz[screw]).max()) if screw.any() else 0.0
     out = {"fastened": fastened, "contact_lost": lost, "force_min_N": fmin, "force_max_N": fmax,
-           "peak_torque_Nm": peak_t, "screw_force_estimate_rmse_N": rmse,
+           "peak_torque_Nm": peak_t, "screw_force_estimate_rmse_N": rmse, "screw_force_estimate_bias_N": bias,
+           "force_min_settled_N": fmin_settled, "force_max_settled_N": fmax_settled,
+           "time_above_f_max_s": entry_over,
            "force_margin_low_N": fmin - screw_min if screw.any() else float("nan"),
            "force_margin_high_N": screw_max - fmax if screw.any() else float("nan")}
     angle = getattr(cell, "cap_angle_deg", None)
@@ -228,8 +244,7 @@ def _plot_factory(name: str, p: dict[str, Any]) -> Callable[[str, dict[str, Any]
                       ("Fz_est_N", -0.5, "")]
         if name in ("cap-rotation", "pipette"):  # Fig. 10: force along the screwing axis, torque
             s["Fc_est_N"] = -s["Fz_est_N"]
-            s["Fc_true_N"] = -s["Fz_true_N"]
-            panels += [["Fc_est_N", "Fc_true_N"], ["Tz_est_Nm", "Tz_true_Nm"]]
+            panels += [["Fc_est_N", "F_bayonet_N"], ["Tz_est_Nm", "Tz_true_Nm"]]
             lines += [("Fc_est_N", 0.2, "F_min"), ("Fc_est_N", 0.5, "F_max"), ("Tz_est_Nm", 0.05, "|tau_z| 0.05 Nm"),
                       ("Tz_est_Nm", -0.05, "")]
         plot_run(path, report, s, lines, panels,

@@ -62,6 +62,7 @@ class CapParams:
     F_max: float = si(0.5, "N")
     K_min: float = si(1300, "N/m")
     K_max: float = si(1600, "N/m")
+    F_noise: float = si(0.05, "N")
     screw_speed: float = si(0.1, "rad/s")
     tau_thr: float = si(0.05, "Nm")
 
@@ -71,7 +72,7 @@ CAP = CapParams()
 
 APPR_INS = Pose("appr_ins", {"x": si(0, "mm"), "y": si(0, "mm"), "z": si(-30, "mm"), "phi": si(0, "deg"),
                              "theta": si(0, "deg")}, from_cell=True)
-APPR_CAP = Pose("appr_cap", {"x": si(0, "mm"), "y": si(0, "mm"), "z": si(-5, "mm"), "phi": si(0, "deg"),
+CAP_ALIGNED = Pose("cap_aligned", {"x": si(0, "mm"), "y": si(0, "mm"), "z": si(-5, "mm"), "phi": si(0, "deg"),
                              "theta": si(0, "deg"), "psi": si(0, "deg")}, from_cell=True)
 
 
@@ -116,7 +117,7 @@ def cap_compliance(p: CapParams = CAP) -> Skill:
 
 def cap_force_bound(p: CapParams = CAP) -> Skill:
     """z force-bounded in [0.2, 0.5] N for K in [1300, 1600] N/m, pressing along +z (7.2 step 3)."""
-    return ForceBounded("z", p.F_min, p.F_max, p.K_min, p.K_max, direction=+1)
+    return ForceBounded("z", p.F_min, p.F_max, p.K_min, p.K_max, direction=+1, noise=p.F_noise)
 
 
 def cap_approach(p: CapParams = CAP) -> Skill:
@@ -149,9 +150,9 @@ def cap_phase_states(p: CapParams = CAP, names: tuple[str, str, str, str] = (
 
 def cap_rotation() -> Program:
     """examples/cap_rotation.task (section 7.2)."""
-    states = [State("approach", MoveTo("appr_cap", v_max=CAP.v_approach), (Timeout(10, "failed"),)),
+    states = [State("approach", MoveTo("cap_aligned", v_max=CAP.v_approach), (Timeout(10, "failed"),)),
               *cap_phase_states()]
-    return Program("cap_rotation", (*states, Success("done"), Failure("failed")), (APPR_CAP,), task="rel")
+    return Program("cap_rotation", (*states, Success("done"), Failure("failed")), (CAP_ALIGNED,), task="rel")
 
 
 # -------------------------------------------------------------- pipette
@@ -171,12 +172,14 @@ def pipette() -> Program:
         State("reach_cap", MoveTo("cap_grasp", v_max=V_SLOW), (Timeout(10, "failed"),)),
         State("grasp_cap", CloseGripper("follower"), (Timeout(3, "failed"),)),
         State("lift_cap", MoveTo("cap_lift", v_max=V_SLOW), (Timeout(10, "failed"),)),
-        State("align_cap", MoveTo("cap_aligned", v_max=V_TRANSFER), (Timeout(20, "failed"),)),
+        State("over_body", MoveTo("cap_approach", v_max=V_TRANSFER), (Timeout(20, "failed"),)),
+        State("align_cap", MoveTo("cap_aligned", v_max=V_SLOW), (Timeout(10, "failed"),)),
         *cap_phase_states(names=("cap_contact", "screw", "stop_rotation", "release_cap")),
         Success("done"),
         Failure("failed"),
     ]
-    poses = (APPR_INS, *(Pose(n, from_cell=True) for n in ("cap_pregrasp", "cap_grasp", "cap_lift", "cap_aligned")))
+    poses = (APPR_INS, CAP_ALIGNED, *(Pose(n, from_cell=True) for n in ("cap_pregrasp", "cap_grasp", "cap_lift",
+                                                                         "cap_approach")))
     return Program("pipette", tuple(states), poses, task="rel")
 
 
