@@ -412,7 +412,8 @@ def test_shipped_pipette_runs_on_the_kinematic_cell(rig: Rig) -> None:
     cell.poses["cap_pregrasp"] = home | {"x": x0[0] + 0.003, "z": x0[2] - 0.004}
     cell.poses["cap_grasp"] = home | {"x": x0[0] + 0.003, "z": x0[2] - 0.002}
     cell.poses["cap_lift"] = home | {"x": x0[0] + 0.003, "z": x0[2] - 0.004}
-    cell.poses["cap_aligned"] = home | {"z": x0[2] + 0.0035}  # 0.5 mm before the contact
+        cell.poses["cap_approach"] = home | {"z": x0[2] + 0.002}
+        cell.poses["cap_aligned"] = home | {"z": x0[2] + 0.0035}  # 0.5 mm before the contact
     res = run(prog, cell, 8.0)
     assert res.success, res.trace
     assert [e["state"] for e in res.trace] == [
