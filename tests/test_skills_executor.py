@@ -412,13 +412,13 @@ def test_shipped_pipette_runs_on_the_kinematic_cell(rig: Rig) -> None:
     cell.poses["cap_pregrasp"] = home | {"x": x0[0] + 0.003, "z": x0[2] - 0.004}
     cell.poses["cap_grasp"] = home | {"x": x0[0] + 0.003, "z": x0[2] - 0.002}
     cell.poses["cap_lift"] = home | {"x": x0[0] + 0.003, "z": x0[2] - 0.004}
-        cell.poses["cap_approach"] = home | {"z": x0[2] + 0.002}
-        cell.poses["cap_aligned"] = home | {"z": x0[2] + 0.0035}  # 0.5 mm before the contact
+    cell.poses["cap_approach"] = home | {"z": x0[2] + 0.002}
+    cell.poses["cap_aligned"] = home | {"z": x0[2] + 0.0035}  # 0.5 mm before the contact
     res = run(prog, cell, 8.0)
     assert res.success, res.trace
     assert [e["state"] for e in res.trace] == [
         "approach_insertion", "insert", "stop_insertion", "release_plunger", "retreat", "to_cap", "reach_cap",
-        "grasp_cap", "lift_cap", "align_cap", "cap_contact", "screw", "stop_rotation", "release_cap", "done"]
+        "grasp_cap", "lift_cap", "over_body", "align_cap", "cap_contact", "screw", "stop_rotation", "release_cap", "done"]
     assert cell.grippers == {"follower": True, "leader": False}
     assert res.failures == 0
     check_trace(res.trace, prog)
