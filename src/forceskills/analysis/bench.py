@@ -238,3 +238,19 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 from forceskills.analysis.campaign import bench_campaign as _bench_campaign  # noqa: E402
 EXTRA_BENCHES.append(_bench_campaign)
+
+
+def bench_pipette(args: argparse.Namespace) -> dict[str, Any]:
+    """Real-time factor of a full ``pipette`` run (simulated over wall seconds, one process)."""
+    from forceskills.scenarios import run_scenario
+
+    print("  pipette run for the real-time factor...", flush=True)
+    t0 = time.perf_counter()
+    rep = run_scenario("pipette", {})
+    wall = time.perf_counter() - t0
+    return {"pipette": {"real_time_factor": rep["sim_time_s"] / wall, "sim_time_s": rep["sim_time_s"],
+                        "wall_time_s": wall, "assembled": rep["metrics"].get("assembled"),
+                        "controller_cycle_us": rep["controller"]["cycle_us"], "target_real_time_factor": 10.0}}
+
+
+EXTRA_BENCHES.insert(0, bench_pipette)

@@ -33,7 +33,7 @@ MAX_TIME = {"peg-in-hole": 20.0, "cap-rotation": 90.0, "pipette": 150.0}
 #: state names by role, as the shipped programs spell them (plunger_insertion.task /
 #: cap_rotation.task, and pipette.task); a custom program that wants these metrics uses them too
 INSERT = ("insert",)
-INSERT_STOP = ("stopping", "stop_insertion")
+INSERT_STOP = ("stopping", "stop_insertion", "stop")
 INSERT_RELEASE = ("release", "release_plunger")
 SCREW = ("screw",)
 SCREW_STOP = ("stopping", "stop_rotation")
@@ -118,7 +118,9 @@ def _insertion_metrics(trace: list[dict[str, Any]], s: dict[str, np.ndarray], st
     if ins and rel:
         last_stop = max([t for t in stop if t <= rel[0]], default=float("nan"))
         t_ins = last_stop - ins[0]
-    mask = np.isin(np.array(states), INSERT + INSERT_STOP) if states else np.zeros(0, dtype=bool)
+    st = np.array(states)
+    mask = (np.isin(st, INSERT + INSERT_STOP) | np.char.startswith(st.astype(str), "away_")) if states \
+        else np.zeros(0, dtype=bool)
     if _entries(trace, SCREW):  # pipette: the insertion's compliant phases only
         mask &= s["t"] < min(_entries(trace, SCREW))
     f_true = np.stack([s["Fx_true_N"], s["Fy_true_N"], s["Fz_true_N"]], axis=1) if len(s["t"]) else np.zeros((0, 3))
