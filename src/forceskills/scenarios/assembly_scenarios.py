@@ -178,6 +178,16 @@ def _cap_metrics(trace: list[dict[str, Any]], s: dict[str, np.ndarray], states: 
     return out
 
 
+def _insertion_depth_mm(cell: Any) -> float | None:
+    """How deep the plunger sits in the body (mm along the body's axis), from the scene."""
+    try:
+        b, pl = cell.part_pose("body"), cell.part_pose("plunger")
+    except (KeyError, AttributeError):
+        return None
+    d = b.rotation.T @ (pl.translation - b.translation)
+    return float(-d[2] * 1000.0)
+
+
 def _make_cell(name: str, p: dict[str, Any]) -> Any:
     try:
         from forceskills.sim.mujoco_cell import make_pipette_cell
@@ -285,6 +295,12 @@ def _run(name: str, p: dict[str, Any], options: RunOptions) -> ScenarioOutcome:
     metrics: dict[str, Any] = {"program": str(path), "final_state": result.final_state}
     if name in ("peg-in-hole", "pipette"):
         metrics.update(_insertion_metrics(trace, s, rec.states, result.success))
+        # physically inserted: the plunger's tip within 5 mm of the bore's bottom at the end
+        depth = _insertion_depth_mm(cell)
+        if depth is not None:
+            metrics["insertion_depth_mm"] = depth
+            bore = float(cell.scene.geometry.bore_depth)
+            metrics["inserted"] = bool(metrics["inserted"] and depth >= bore - 5.0)
     if name in ("cap-rotation", "pipette"):
         metrics.update(_cap_metrics(trace, s, rec.states, result.success, cell, 0.2, 0.5))
     if name == "pipette":
