@@ -311,7 +311,16 @@ def _run(name: str, p: dict[str, Any], options: RunOptions) -> ScenarioOutcome:
     extra: dict[str, Any] = {"_plot": _plot_factory(name, p), "look_and_move": look}
     if video_msg:
         extra["video"] = video_msg
+    # the task succeeded when the program reached its success state *and* the
+    # scene agrees: the plunger is in, the cap fastened (a release after a false
+    # positive would otherwise count)
     success = bool(result.success)
+    if name == "peg-in-hole":
+        success = success and bool(metrics.get("inserted"))
+    elif name == "cap-rotation":
+        success = success and bool(metrics.get("fastened"))
+    else:
+        success = success and bool(metrics.get("assembled"))
     cell.close()
     return ScenarioOutcome(success, metrics, trace, result.cycle_times_s, result.failures, cell.time,
                            extra=extra, series=s)
