@@ -295,7 +295,10 @@ def test_sigint_to_the_cli_writes_the_report_and_exits_130(tmp_path: Path) -> No
            "--grid", "stiffness_N_m=1100,1300,1450,1600,1800", "--trials", "12", "--workers", "2",
            "--report", str(path), "--save-every", "1"]
     # a new session: the signal goes to the whole process group, as Ctrl-C in a terminal does
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    # and SIGINT at its default: a test runner started in the background (nohup,
+    # `cmd &`) inherits SIGINT ignored, and Python then never installs its handler
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and proc.poll() is None:

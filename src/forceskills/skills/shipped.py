@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from forceskills.skills.guards import Fz, Tz, time_in_state
+from forceskills.skills.guards import Fx, Fy, Fz, Tz, time_in_state
 from forceskills.skills.program import Failure, If, Pose, Program, State, Success, Timeout, Until
 from forceskills.skills.units import si
 from forceskills.skills.vocabulary import (
@@ -183,13 +183,52 @@ def pipette() -> Program:
     return Program("pipette", tuple(states), poses, task="rel")
 
 
+# -------------------------------------------------------------- baseline
+@dataclass(frozen=True)
+class BaselineParams:
+    """``params base`` of baseline_insertion.task (the what-if program of 4.4)."""
+
+    v_approach: float = si(50, "mm/s")
+    speed: float = si(10, "mm/s")
+    side_speed: float = si(1, "mm/s")
+    f_side_on: float = si(2, "N")
+    f_side_off: float = si(0.5, "N")
+    f_done: float = si(10, "N")
+
+
+BASE = BaselineParams()
+
+
+def baseline_insertion(p: BaselineParams = BASE) -> Program:
+    """examples/baseline_insertion.task: stiff position control, guarded moves (section 4.4)."""
+    fail = Timeout(5, "failed")
+    states = [
+        State("approach", MoveTo("appr_ins", v_max=p.v_approach), (Timeout(10, "failed"),)),
+        State("insert", MoveAlong("z", p.speed), (
+            If(Fx <= -p.f_side_on, "away_minus_x"), If(Fx >= p.f_side_on, "away_plus_x"),
+            If(Fy <= -p.f_side_on, "away_minus_y"), If(Fy >= p.f_side_on, "away_plus_y"),
+            Until(abs(Fz) >= p.f_done), Timeout(15, "failed"))),
+        State("stop", Stop(("z",)), (Until(time_in_state >= si(0.2, "s")),)),
+        State("release", OpenGripper("follower"), (Timeout(3, "failed"),)),
+        Success("done"),
+        State("away_minus_x", MoveAlong("x", -p.side_speed), (If(Fx >= -p.f_side_off, "insert"), fail)),
+        State("away_plus_x", MoveAlong("x", p.side_speed), (If(Fx <= p.f_side_off, "insert"), fail)),
+        State("away_minus_y", MoveAlong("y", -p.side_speed), (If(Fy >= -p.f_side_off, "insert"), fail)),
+        State("away_plus_y", MoveAlong("y", p.side_speed), (If(Fy <= p.f_side_off, "insert"), fail)),
+        Failure("failed"),
+    ]
+    return Program("baseline_insertion", tuple(states), (APPR_INS,), task="rel")
+
+
 #: example file name -> Python-API builder
 SHIPPED = {
     "plunger_insertion.task": plunger_insertion,
     "cap_rotation.task": cap_rotation,
     "pipette.task": pipette,
+    "baseline_insertion.task": baseline_insertion,
 }
 
 __all__ = [
-    "CAP", "CapParams", "INS", "InsertionParams", "SHIPPED", "cap_rotation", "pipette", "plunger_insertion",
+    "BASE", "CAP", "BaselineParams", "CapParams", "INS", "InsertionParams", "SHIPPED", "baseline_insertion",
+    "cap_rotation", "pipette", "plunger_insertion",
 ]
