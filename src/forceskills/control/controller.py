@@ -158,6 +158,10 @@ class ReactiveForceController:
         self.contact_force = np.full(m, np.nan)
         self._mu = np.zeros(m)
         self._tgt = np.zeros(m)
+        self._gu = np.zeros(n)
+        self._Ju0 = np.zeros(m)
+        self._v_next_task = np.zeros(m)
+        self._no_rows = (np.zeros((0, n)), np.zeros(0), np.zeros(0, dtype=bool), np.zeros(0))
         self.cycles = 0
         self.failures = 0
         self.result = StepResult(q_next=np.zeros(n), v_next=np.zeros(n), u=np.zeros(n),
@@ -254,7 +258,8 @@ class ReactiveForceController:
         self._refresh_commands()
         # 2. trajectory generation, re-seeded from the state of motion
         adm = self.admittance
-        np.subtract(self.xdot, np.where(adm.active, adm.dxdot, 0.0), out=self._seed_v)
+        # (Δẋ is zero on components that are not compliant)
+        np.subtract(self.xdot, adm.dxdot, out=self._seed_v)
         # acceleration: the generator's own (measured accelerations are not
         # available, and re-seeding it from the achieved one feeds the QP's
         # intra-cycle approximation back into the plan: a limit cycle)
@@ -298,13 +303,18 @@ class ReactiveForceController:
         u = u0
         # 6b. stage 2 in the null space of stage 1 (11)-(12), (40)-(41)
         if self.stage2 != "none":
-            gu = v / ts
+            gu = self._gu
             if self.stage2 == "evasive" and evasive_velocity is not None:
-                gu = (v - evasive_velocity) / ts
-            h_eff = h.copy()
-            if eps.size:
+                np.subtract(v, evasive_velocity, out=gu)
+                gu /= ts
+            else:
+                np.divide(v, ts, out=gu)
+            h_eff = h
+            if eps.size:  # soft rows keep their stage-1 slack
+                h_eff = h.copy()
                 h_eff[soft] += eps
-            Ju0 = self.J @ u0
+            Ju0 = self._Ju0
+            np.matmul(self.J, u0, out=Ju0)
             u2, r2 = self.qp.stage2(self._eye, gu, self.J, Ju0, self._lo, self._hi, G, h_eff, key)
             if r2.ok:
                 u = u2
@@ -344,7 +354,7 @@ class ReactiveForceController:
                 rho.append(fb.soft or 0.0)
                 labels.append(f"force_min[{self.axis_names[i]}]")
         if not rows_G:
-            return (np.zeros((0, self.n)), np.zeros(0), np.zeros(0, dtype=bool), np.zeros(0), labels)
+            return (*self._no_rows, labels)
         return (np.array(rows_G), np.array(rows_h), np.array(soft, dtype=bool), np.array(rho), labels)
 
     def _diagnose(self, G: np.ndarray, h: np.ndarray, soft: np.ndarray, labels: list[str]) -> str:
@@ -394,7 +404,9 @@ class ReactiveForceController:
         # achieved task acceleration and next velocity (33c)
         np.matmul(self.J, u, out=self._a_task)
         self._a_task += self.dJdq
-        v_next_task = self.xdot + ts * self._a_task
+        v_next_task = self._v_next_task
+        np.multiply(self._a_task, ts, out=v_next_task)
+        v_next_task += self.xdot
         if gen is not None:
             self.admittance.update(v_next_task, gen.v_next)  # (35)
         else:

@@ -63,13 +63,23 @@ class TwoStageQP:
         self.n = n
         self._ws1 = _Workspace()
         self._ws2 = _Workspace()
-        self._senses: dict[int, np.ndarray] = {}
+        self._senses: dict[tuple[int, int], np.ndarray] = {}
+        self._bufs: dict[tuple[str, tuple[int, ...]], np.ndarray] = {}
 
-    def _sense(self, k: int) -> np.ndarray:
-        s = self._senses.get(k)
+    def _sense(self, k: int, equalities: int = 0) -> np.ndarray:
+        """Constraint senses of length k; rows n .. n+equalities are equalities (5)."""
+        s = self._senses.get((k, equalities))
         if s is None:
-            s = self._senses[k] = np.zeros(k, dtype=np.int32)
+            s = self._senses[(k, equalities)] = np.zeros(k, dtype=np.int32)
+            s[self.n:self.n + equalities] = 5
         return s
+
+    def _buf(self, name: str, shape: tuple[int, ...], fill: float = 0.0) -> np.ndarray:
+        """A preallocated buffer per name and shape (the loop reuses it every cycle)."""
+        b = self._bufs.get((name, shape))
+        if b is None:
+            b = self._bufs[(name, shape)] = np.full(shape, fill)
+        return b
 
     def reset(self) -> None:
         self._ws1.reset()
@@ -85,9 +95,13 @@ class TwoStageQP:
         n = self.n
         ns = int(soft.sum()) if soft.size else 0
         if ns == 0:  # no slacks: the problem as it stands
-            bu = np.concatenate([hi, h])
-            bl = np.concatenate([lo, np.full(G.shape[0], -_INF)]) if G.shape[0] else lo
-            sense = self._sense(n + G.shape[0])
+            r = G.shape[0]
+            bu = self._buf("bu1", (n + r,))
+            bl = self._buf("bl1", (n + r,), -_INF)
+            bu[:n] = hi
+            bu[n:] = h
+            bl[:n] = lo
+            sense = self._sense(n + r)
             z, flag, it = self._ws1.solve(H, f, G, bu, bl, sense, key)
             ok = flag in EXIT_OK and bool(np.all(np.isfinite(z)))
             if not ok:
@@ -116,14 +130,20 @@ class TwoStageQP:
     def stage2(self, Qu: np.ndarray, gu: np.ndarray, J: np.ndarray, Ju0: np.ndarray, lo: np.ndarray,
                hi: np.ndarray, G: np.ndarray, h_eff: np.ndarray, key: int = 0) -> tuple[np.ndarray, QPResult]:
         """min ½uᵀQ_u u + g_uᵀu  s.t. J u = J u⁰, lo ≤ u ≤ hi, G u ≤ h + ε⁰ (12)."""
-        A = np.vstack([J, G]) if G.shape[0] else J
-        m = J.shape[0]
-        bu = np.concatenate([hi, Ju0, h_eff])
-        bl = np.concatenate([lo, Ju0, np.full(G.shape[0], -_INF)])
-        sense = np.zeros(self.n + A.shape[0], dtype=np.int32)
-        sense[self.n:self.n + m] = 5  # equality rows
+        n, m, r = self.n, J.shape[0], G.shape[0]
+        if r:
+            A = self._buf("A2", (m + r, n))
+            A[:m] = J
+            A[m:] = G
+        else:
+            A = J
+        bu = self._buf("bu2", (n + m + r,))
+        bl = self._buf("bl2", (n + m + r,), -_INF)
+        bu[:n], bu[n:n + m], bu[n + m:] = hi, Ju0, h_eff
+        bl[:n], bl[n:n + m] = lo, Ju0
+        sense = self._sense(n + m + r, m)  # J u = J u⁰ as equality rows
         u, flag, it = self._ws2.solve(Qu, gu, A, bu, bl, sense, key)
         ok = flag in EXIT_OK and bool(np.all(np.isfinite(u)))
         if not ok:
             self._ws2.reset()
-        return u.copy(), QPResult(ok, flag, it)
+        return u, QPResult(ok, flag, it)
