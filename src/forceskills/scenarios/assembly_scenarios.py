@@ -195,12 +195,9 @@ def _make_cell(name: str, p: dict[str, Any]) -> Any:
         raise ConfigError(f"the MuJoCo cell is not available: {exc}") from None
     cell_keys = {k: v for k, v in p.items() if k not in ("program", "speed_mm_s", "robot", "max_time_s")}
     if p.get("robot", "yumi") == "panda":
-        from forceskills.sim import mujoco_cell
+        from forceskills.sim.panda_cell import make_panda_cell
 
-        make_panda = getattr(mujoco_cell, "make_panda_cell", None)
-        if make_panda is None:
-            raise ConfigError("robot=panda: the Panda peg-in-hole cell is not available in this build")
-        return make_panda(cell_keys)
+        return make_panda_cell(cell_keys)
     return make_pipette_cell(PHASES[name], cell_keys, seed=int(p.get("seed", 0)))
 
 
