@@ -178,14 +178,14 @@ def _cap_metrics(trace: list[dict[str, Any]], s: dict[str, np.ndarray], states: 
     return out
 
 
-def _insertion_depth_mm(cell: Any) -> float | None:
-    """How deep the plunger sits in the body (mm along the body's axis), from the scene."""
+def _insertion_depth_mm(cell: Any) -> tuple[float, float] | None:
+    """How deep the plunger's tip sits in the body and how far off its axis (mm), from the scene."""
     try:
         b, pl = cell.part_pose("body"), cell.part_pose("plunger")
     except (KeyError, AttributeError):
         return None
     d = b.rotation.T @ (pl.translation - b.translation)
-    return float(-d[2] * 1000.0)
+    return float(-d[2] * 1000.0), float(np.hypot(d[0], d[1]) * 1000.0)
 
 
 def _make_cell(name: str, p: dict[str, Any]) -> Any:
@@ -293,11 +293,14 @@ def _run(name: str, p: dict[str, Any], options: RunOptions) -> ScenarioOutcome:
     if name in ("peg-in-hole", "pipette"):
         metrics.update(_insertion_metrics(trace, s, rec.states, result.success))
         # physically inserted: the plunger's tip within 5 mm of the bore's bottom at the end
-        depth = _insertion_depth_mm(cell)
-        if depth is not None:
+        where = _insertion_depth_mm(cell)
+        if where is not None:
+            depth, lateral = where
             metrics["insertion_depth_mm"] = depth
+            metrics["insertion_lateral_mm"] = lateral
             bore = float(cell.scene.geometry.bore_depth)
-            metrics["inserted"] = bool(metrics["inserted"] and depth >= bore - 5.0)
+            # in the bore: deep enough and on its axis (the clearance is 0.3 mm)
+            metrics["inserted"] = bool(metrics["inserted"] and depth >= bore - 5.0 and lateral <= 1.0)
     if name in ("cap-rotation", "pipette"):
         metrics.update(_cap_metrics(trace, s, rec.states, result.success, cell, 0.2, 0.5))
     if name == "pipette":

@@ -38,7 +38,7 @@ MM = 1e-3
 #: start configuration of the arm (Franka's "ready" pose)
 Q_READY = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 1.9, math.pi / 4])
 PANDA_PARAMS = ("x_offset_mm", "y_offset_mm", "phi_offset_deg", "theta_offset_deg", "clearance_mm", "rate_hz",
-                "seed", "torque_noise_Nm", "psi_offset_deg", "stiffness_N_m", "robot")
+                "seed", "torque_noise_Nm", "psi_offset_deg", "stiffness_N_m", "robot", "observer_gain")
 
 
 @dataclass(frozen=True)
@@ -242,7 +242,7 @@ class PandaPegCell:
         self.rng = np.random.default_rng(int(p.get("seed", 0)))
         self.torque_noise = float(p.get("torque_noise_Nm", 0.01))
         n = 7
-        self.observer = MomentumObserver(robot, gain=60.0)
+        self.observer = MomentumObserver(robot, gain=float(p.get("observer_gain", 60.0)))
         self.estimator = WrenchEstimator.single(self.controller.m, n)
         self._q_cmd = Q_READY.copy()
         self._v_cmd = np.zeros(n)
