@@ -359,8 +359,6 @@ class ReactiveForceController:
 
     def _diagnose(self, G: np.ndarray, h: np.ndarray, soft: np.ndarray, labels: list[str]) -> str:
         """Name the constraint group that makes stage 1 infeasible (failure path only)."""
-        from forceskills.control.qp import TwoStageQP
-
         probe = TwoStageQP(self.n)
         eye = np.eye(self.n)
         zero = np.zeros(self.n)
