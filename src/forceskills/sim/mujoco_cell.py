@@ -50,7 +50,7 @@ from forceskills.estimation.momentum_observer import FrictionModel, MomentumObse
 from forceskills.estimation.wrench import WrenchBlock, WrenchEstimator
 from forceskills.robots.model import RobotModel
 from forceskills.sim import pipette_scene as ps
-from forceskills.tasks.euler import matrix_to_euler, rate_matrix_inverse
+from forceskills.tasks.stack import TaskJacobianStack
 from forceskills.tasks.pose import COMPONENTS, PoseTask
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -83,66 +83,6 @@ class NoiseParams:
             v = getattr(self, k)
             if not (v >= 0 and math.isfinite(v)):
                 raise ConfigError(f"{k} must be a finite value >= 0, got {v}")
-
-
-class _TaskStack:
-    """The stacked task Jacobian of a controller's tasks, recomputed on a
-    private Pinocchio workspace (the controller's own is never touched).
-
-    Same convention as :meth:`PoseTask.evaluate` (linear rows in the leader
-    frame, angular rows as Euler rates, zero outside a task's columns), but
-    only the Jacobian: no velocities, no J̇q̇ (tested against the controller's J).
-    """
-
-    def __init__(self, controller: ReactiveForceController) -> None:
-        rob = controller.robot
-        self.model = rob.model
-        self.data = rob.model.createData()
-        self.n = rob.nq
-        self.m = controller.m
-        self.J = np.zeros((self.m, self.n))
-        self._items = []
-        r = 0
-        for t in controller.tasks:
-            rows = np.array([COMPONENTS.index(c) for c in t.components], dtype=int)
-            fid = rob.frame_id(t.follower)
-            lid = rob.frame_id(t.leader) if t.leader is not None else None
-            cols = np.asarray(t.columns, dtype=int)
-            self._items.append((slice(r, r + t.dim), rows, fid, lid, cols))
-            r += t.dim
-        self._J6 = np.zeros((6, self.n))
-        self._R = np.eye(3)
-        self._e = np.zeros(3)
-        self._Tinv = np.zeros((3, 3))
-        self._S = np.zeros((3, 3))
-
-    def evaluate(self, q: np.ndarray) -> np.ndarray:
-        model, data = self.model, self.data
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
-        J6, S = self._J6, self._S
-        for out_rows, rows, fid, lid, cols in self._items:
-            JF = pin.getFrameJacobian(model, data, fid, _LWA)
-            RF = data.oMf[fid].rotation
-            if lid is None:
-                J6[:, :] = JF
-                self._R[:, :] = RF
-            else:
-                JL = pin.getFrameJacobian(model, data, lid, _LWA)
-                ML = data.oMf[lid]
-                RLt = ML.rotation.T
-                dv = data.oMf[fid].translation - ML.translation
-                S[0, 1], S[0, 2], S[1, 0], S[1, 2], S[2, 0], S[2, 1] = -dv[2], dv[1], dv[2], -dv[0], -dv[1], dv[0]
-                J6[:3] = RLt @ (JF[:3] - JL[:3] + S @ JL[3:])
-                J6[3:] = RLt @ (JF[3:] - JL[3:])
-                np.matmul(RLt, RF, out=self._R)
-            matrix_to_euler(self._R, self._e)
-            rate_matrix_inverse(self._e[0], self._e[1], self._Tinv)
-            J6[3:] = self._Tinv @ J6[3:]
-            blk = self.J[out_rows]
-            blk[:, :] = 0.0
-            blk[:, cols] = J6[rows][:, cols]
-        return self.J
 
 
 @dataclass
@@ -308,8 +248,8 @@ class MujocoCell:
                                            v_eps=0.002)
         self.observer = MomentumObserver(robot, gain=observer_gain, friction=friction_model or None,
                                          armature=scene.servo.per_joint("armature"))
-        self._stack = _TaskStack(controller)
-        self._truth_stack = _TaskStack(controller)
+        self._stack = TaskJacobianStack(controller)
+        self._truth_stack = TaskJacobianStack(controller)
         blocks = self._wrench_blocks(controller)
         self.estimator = WrenchEstimator(controller.m, self.n, blocks, damping=wrench_damping)
         self._true_estimator = WrenchEstimator(controller.m, self.n, blocks)

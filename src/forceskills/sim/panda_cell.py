@@ -33,6 +33,7 @@ from forceskills.estimation.wrench import WrenchEstimator
 from forceskills.robots.loader import _panda_urdf, load_robot
 from forceskills.robots.model import RobotModel
 from forceskills.tasks.pose import COMPONENTS, PoseTask
+from forceskills.tasks.stack import TaskJacobianStack
 
 MM = 1e-3
 #: start configuration of the arm (Franka's "ready" pose)
@@ -251,9 +252,7 @@ class PandaPegCell:
         self._mu = np.zeros(self.controller.m)
         self._mu_true = np.zeros(self.controller.m)
         self._first = True
-        from forceskills.sim.mujoco_cell import _TaskStack
-
-        self._stack = _TaskStack(self.controller)
+        self._stack = TaskJacobianStack(self.controller)
         self._hooks: list[tuple[int, Callable[["PandaPegCell"], None]]] = []
         self._renderer: mujoco.Renderer | None = None
         self._recording: dict[str, Any] | None = None
