@@ -61,6 +61,8 @@ def test_cap_rotation_keeps_the_force_in_its_band(stiffness: float) -> None:
     # true torque has risen to within the estimate's error of it
     stop = next(e for e in rep["trace"] if e["state"] == "stopping")
     assert "Tz" in stop["reason"] and m["peak_torque_Nm"] >= 0.04
+    # and the scene agrees: the pins at the slots' ends, the cap level and seated
+    assert m["cap_locked"] and abs(m["cap_turn_deg"] - 30.0) <= 3.0 and m["cap_tilt_deg"] <= 2.0
 
 
 def test_force_estimate_error_during_the_rotation() -> None:
@@ -70,11 +72,25 @@ def test_force_estimate_error_during_the_rotation() -> None:
     assert abs(m["screw_force_estimate_bias_N"]) < 0.04
 
 
-@pytest.mark.xfail(strict=True, reason="known shortfall: with 5 deg phi/theta offsets the tilted cap lands on "
-                   "the pins, drops into the slot entry during the rotation and loses contact for ~0.3 s")
-def test_cap_rotation_with_5deg_offsets_keeps_contact() -> None:
-    m = run_scenario("cap-rotation", {"phi_offset_deg": 5.0, "theta_offset_deg": 5.0})["metrics"]
+@pytest.fixture(scope="module")
+def cap_5deg() -> dict:
+    return run_scenario("cap-rotation", {"phi_offset_deg": 5.0, "theta_offset_deg": 5.0})
+
+
+@pytest.mark.xfail(strict=True, reason="known shortfall: with 5 deg phi/theta offsets the tilted skirt jams on "
+                   "the body (0.3 mm radial clearance admits about 3 deg over the skirt's engagement) and the "
+                   "paper's rotational admittance (D_rot = 50 Nms/rad) cannot level it with mNm contact torques")
+def test_cap_rotation_with_5deg_offsets_keeps_contact(cap_5deg: dict) -> None:
+    m = cap_5deg["metrics"]
     assert m["fastened"] and not m["contact_lost"]
+
+
+def test_a_cap_that_missed_its_slots_is_not_fastened(cap_5deg: dict) -> None:
+    """The torque guard also fires on a jam: 'fastened' needs the scene to agree
+    (the pins at the slots' ends), and the scenario then fails (exit 1)."""
+    m = cap_5deg["metrics"]
+    assert not m["cap_locked"] and not m["fastened"] and not cap_5deg["success"]
+    assert abs(m["cap_turn_deg"] - 30.0) > 3.0 or m["cap_tilt_deg"] > 2.0 or abs(m["cap_height_mm"]) > 2.4
 
 
 @pytest.mark.parametrize("seed", [0, 1])

@@ -140,8 +140,12 @@ def _cap_metrics(trace: list[dict[str, Any]], s: dict[str, np.ndarray], states: 
     screw = np.isin(np.array(states), SCREW) if states else np.zeros(0, dtype=bool)
     t_screw = _entries(trace, SCREW)
     stops = [t for t in _entries(trace, SCREW_STOP) if t_screw and t > t_screw[0]]
-    # fastened: the torque guard ended the rotation and the program went on to the release
-    fastened = bool(stops) and bool([t for t in _entries(trace, SCREW_RELEASE) if t > stops[0]])
+    # fastened: the torque guard ended the rotation, the program went on to the
+    # release, *and* the scene agrees that the pins sit at the ends of the slots
+    # (a rotation that jammed elsewhere also raises the torque)
+    guard = bool(stops) and bool([t for t in _entries(trace, SCREW_RELEASE) if t > stops[0]])
+    lock = _cap_lock(cell)
+    fastened = guard and (lock is None or lock["cap_locked"])
     if screw.any():
         # the true contact force along the screwing axis: the force in the
         # bayonet's spring (the wrench at the TCP also carries the cap's weight)
@@ -172,10 +176,36 @@ def _cap_metrics(trace: list[dict[str, Any]], s: dict[str, np.ndarray], states: 
            "time_above_f_max_s": entry_over,
            "force_margin_low_N": fmin - screw_min if screw.any() else float("nan"),
            "force_margin_high_N": screw_max - fmax if screw.any() else float("nan")}
-    angle = getattr(cell, "cap_angle_deg", None)
-    if callable(angle):
-        out["cap_turn_deg"] = float(angle())
+    if lock is not None:
+        out.update(lock)
     return out
+
+
+#: how far from the slot's end a locked pin may sit (deg), how much the cap may
+#: tilt on the body (deg); the height tolerance is the slot leg's height
+LOCK_ANGLE_TOL_DEG = 3.0
+LOCK_TILT_TOL_DEG = 2.0
+
+
+def _cap_lock(cell: Any) -> dict[str, Any] | None:
+    """Where the cap sits on the body, from the scene (None without a cap).
+
+    Locked: turned to within ``LOCK_ANGLE_TOL_DEG`` of the slot's end
+    (``stop_angle_deg``), tilted less than ``LOCK_TILT_TOL_DEG``, and its
+    frame within one slot-leg height of the rim plane (the pins are in the
+    legs, not under the skirt). ``cap_height_mm`` is the cap frame's height
+    above its locked, unloaded position."""
+    angle = getattr(cell, "cap_angle_deg", None)
+    geometry = getattr(getattr(cell, "scene", None), "geometry", None)
+    if not callable(angle) or geometry is None or not hasattr(geometry, "stop_angle_deg"):
+        return None
+    turn = float(angle())
+    rel = cell.part_pose("body").inverse() * cell.part_pose("cap")
+    height = float(rel.translation[2] * 1000.0)
+    tilt = math.degrees(math.acos(max(-1.0, min(1.0, float(rel.rotation[2, 2])))))
+    locked = (abs(turn - geometry.stop_angle_deg) <= LOCK_ANGLE_TOL_DEG and tilt <= LOCK_TILT_TOL_DEG
+              and abs(height) <= geometry.leg_height)
+    return {"cap_turn_deg": turn, "cap_height_mm": height, "cap_tilt_deg": tilt, "cap_locked": bool(locked)}
 
 
 def _insertion_depth_mm(cell: Any) -> tuple[float, float] | None:
