@@ -100,19 +100,3 @@ def test_pipette_assembles_end_to_end(seed: int) -> None:
     assert rep["success"] and m["assembled"] and m["inserted"] and m["fastened"], rep["trace"]
     assert not m["contact_lost"]
     assert rep["look_and_move"]  # which way the bayonet angle was measured is reported
-
-
-def test_the_same_program_runs_unchanged_on_a_panda() -> None:
-    """robot=panda: the Panda cell (MuJoCo, example-robot-data's URDF, a fixed hole)
-    runs examples/plunger_insertion.task unchanged through its states."""
-    rep = run_scenario("peg-in-hole", {"robot": "panda"})
-    states = [e["state"] for e in rep["trace"]]
-    assert states[:3] == ["approach", "insert", "stopping"]
-    assert rep["metrics"]["insertion_depth_mm"] > 5.0  # the peg went into the chamfered bore
-    assert rep["controller"]["qp_failures"] == 0
-
-
-@pytest.mark.xfail(strict=True, reason="known shortfall: on the Panda the peg jams about 13 mm deep; the "
-                   "sensorless estimate's bias (~0.3 N) and the untuned servo/grasp make the admittance drift")
-def test_panda_inserts_the_peg() -> None:
-    assert run_scenario("peg-in-hole", {"robot": "panda"})["success"]

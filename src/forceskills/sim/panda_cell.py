@@ -5,11 +5,15 @@ The same programs (``examples/plunger_insertion.task``) run on it: the task
 hole), over the Panda's 7 joints. The plant is MuJoCo loading
 ``example-robot-data``'s Panda URDF (collision meshes; the finger joints are
 removed, the fingers rigid), a fixed block with a bore made of a ring of boxes
-(chamfered entry ring, diametral clearance ``clearance_mm``), and a peg held
-by a soft weld. The servo is a joint PD with the plant's gravity and Coriolis
-compensation; the controller integrates its own command (as on the YuMi
-cell); the wrench is the momentum observer's estimate (42)-(44) from the
-applied motor torques. Physics at 1 kHz, controller at ``rate_hz``.
+(45° chamfer, diametral clearance ``clearance_mm``), and a 5 g peg held by a
+weld (:class:`PegPhysics`). The servo (:class:`PandaServo`) is a joint
+impedance on MuJoCo actuators, its damping integrated implicitly, with the
+plant's gravity, Coriolis and M q̈ feed-forward; the controller integrates its
+own command (as on the YuMi cell); the wrench is the momentum observer's
+estimate (42)-(44) from the measured motor torques (the actuator torques
+actually applied over the period, plus white noise). The true wrench (the
+weld's constraint force on the arm) is for evaluation only. Physics at 1 kHz,
+controller at ``rate_hz``. ``docs/simulation.md`` has the numbers.
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ import pinocchio as pin
 
 from forceskills.control.controller import ReactiveForceController
 from forceskills.errors import ConfigError
-from forceskills.estimation.momentum_observer import MomentumObserver
+from forceskills.estimation.momentum_observer import FrictionModel, MomentumObserver
 from forceskills.estimation.wrench import WrenchEstimator
 from forceskills.robots.loader import _panda_urdf, load_robot
 from forceskills.robots.model import RobotModel
@@ -36,6 +40,9 @@ from forceskills.tasks.pose import COMPONENTS, PoseTask
 from forceskills.tasks.stack import TaskJacobianStack
 
 MM = 1e-3
+_LIMIT_JOINT = int(mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT)
+#: the command is re-synchronised to the measurement when they differ by more than this on a joint (rad)
+RESYNC_RAD = 0.02
 #: start configuration of the arm (Franka's "ready" pose)
 Q_READY = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 1.9, math.pi / 4])
 PANDA_PARAMS = ("x_offset_mm", "y_offset_mm", "phi_offset_deg", "theta_offset_deg", "clearance_mm", "rate_hz",
@@ -44,20 +51,119 @@ PANDA_PARAMS = ("x_offset_mm", "y_offset_mm", "phi_offset_deg", "theta_offset_de
 
 @dataclass(frozen=True)
 class PegGeometry:
-    """Peg and hole (mm): a 12 mm peg, 60 mm long, held 10 mm from its top."""
+    """Peg and hole (mm): a 12 mm peg, 70 mm long, held 10 mm from its top.
+
+    The tip is 60 mm below the TCP, so with the peg at the bore's bottom the
+    TCP is 20 mm above the rim and the Panda's fingertips (their collision
+    boxes reach 9.5 mm beyond the TCP) clear the block by ~10 mm; with a
+    60 mm peg they touched the rim at the bottom (0.5 mm).
+    """
 
     peg_radius: float = 6.0
-    peg_length: float = 60.0
+    peg_length: float = 70.0
     grip_from_top: float = 10.0
     clearance: float = 0.3  # diametral
     bore_depth: float = 40.0
-    entry_radius: float = 8.0  # a wider entry ring, 4 mm deep: the chamfer
-    entry_depth: float = 4.0
+    entry_depth: float = 4.0  # the 45° chamfer: from the bore's wall at this depth to the rim
     gap: float = 30.0  # tip above the rim at the start
 
     @property
     def tip_below_tcp(self) -> float:
         return self.peg_length - self.grip_from_top
+
+    @property
+    def bore_radius(self) -> float:
+        return self.peg_radius + 0.5 * self.clearance
+
+    @property
+    def entry_radius(self) -> float:
+        """Radius of the chamfer at the rim."""
+        return self.bore_radius + self.entry_depth
+
+
+#: the stiffness of libfranka's ``joint_impedance_control`` example (N·m/rad): a joint
+#: impedance controller on the Panda's torque interface
+JOINT_IMPEDANCE_K = (600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0)
+#: the joint impedance libfranka's motion examples give the internal controller
+#: (``Robot::setJointImpedance({{3000, 3000, 3000, 2500, 2500, 2000, 2000}})``), N·m/rad
+FRANKA_JOINT_IMPEDANCE = (3000.0, 3000.0, 3000.0, 2500.0, 2500.0, 2000.0, 2000.0)
+
+
+@dataclass(frozen=True)
+class PandaServo:
+    """The inner joint servo of the Panda on MuJoCo actuators.
+
+    τ = Kp (q_ref − q) + Kd (q̇_ref − q̇) + g(q) + M(q) q̈_ref + C(q, q̇) q̇,
+    clamped to ±tau_max (Franka's joint torque limits). A position actuator
+    carries Kp, Kd; a motor the feed-forward Kd q̇_ref + M q̈_ref + C q̇ (the
+    plant's own model, once per control period); g(q) is routed through the
+    actuators (``actuatorgravcomp``). Kp is libfranka's joint impedance
+    example (:data:`JOINT_IMPEDANCE_K`; ``kp=None``: Kp = I ω² at
+    ``bandwidth``), Kd = 2 ζ √(Kp I) with ζ = 1 (or ``kd`` given), I the
+    joint's diagonal inertia at the start pose. (The example's own damping,
+    50/50/50/50/30/25/15 N·m·s/rad, is meant for the real joints' rotor
+    inertia, which the URDF does not carry: on the URDF's bare wrist it is
+    ζ ≈ 4-13, and the wrist can hardly follow the admittance.)
+
+    Why this stiffness: the program's lateral admittance (M = 0.2 kg,
+    D = 15 N·s/m at Ts = 4 ms) is stable only against an environment
+    stiffness K < 2D/Ts = 7.5 kN/m (``docs/admittance.md``). Peg in bore, the
+    arm's servo is the softest link: with these gains the tip's stiffness is
+    1.5 / 1.1 / 1.3 kN/m (x / y / z); with :data:`FRANKA_JOINT_IMPEDANCE` it
+    is 13 / 6.3 / 6.0 kN/m and the lateral admittance rings against the bore
+    (``docs/simulation.md``).
+
+    The damping must be integrated implicitly (``implicitfast`` does it for an
+    actuator's velocity term): the mass matrix couples joints 1 and 3 (near-
+    parallel axes at the ready pose) into a mode of inertia ≈0.006 kg·m², on
+    which an explicit per-joint Kd must keep Δt·λ(M⁻¹Kd) < 2: it was ≈7 for
+    the former 150 rad/s PD on ``qfrc_applied``, which chattered between the
+    ±87 N·m limits every physics step (1.1 for these gains).
+    """
+
+    kp: tuple[float, ...] | None = JOINT_IMPEDANCE_K
+    kd: tuple[float, ...] | None = None
+    damping_ratio: float = 1.0  # only with kd=None
+    bandwidth: float = 150.0  # rad/s, only with kp=None
+    tau_max: tuple[float, ...] = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)  # N·m (Franka's limits)
+    feedforward: bool = True
+
+    def gains(self, inertia: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(Kp, Kd) per joint for the diagonal inertias ``inertia`` (kg·m²)."""
+        I = np.asarray(inertia, dtype=float)
+        kp = I * self.bandwidth**2 if self.kp is None else np.asarray(self.kp, dtype=float).copy()
+        kd = 2.0 * self.damping_ratio * np.sqrt(kp * I) if self.kd is None else np.asarray(self.kd, dtype=float).copy()
+        if kp.shape != (7,) or kd.shape != (7,) or np.any(kp <= 0) or np.any(kd <= 0):
+            raise ConfigError("PandaServo: kp and kd need 7 positive values each")
+        return kp, kd
+
+
+@dataclass(frozen=True)
+class PegPhysics:
+    """Contact and grasp parameters of the peg cell, the YuMi's (``pipette_scene.PhysicsParams``).
+
+    MuJoCo's soft constraints are mass-normalised, so the grasp's stiffness
+    follows the peg's mass. Measured statically (arm holding, a load on the
+    peg): with these values and the 5 g peg the grasp is 50 kN/m in
+    translation and 0.6 N·m/rad in rotation about the tip (a peg pivoting
+    between two finger pads; it lets a tilted peg align in the bore, as the
+    YuMi's plunger does); with MuJoCo's default impedance (0.9-0.95) it is
+    1 kN/m and < 0.004 N·m/rad, a peg turning freely in the hand; a 60 g peg
+    is 0.6 MN/m and 7 N·m/rad, and at ±3° it wedges (``docs/simulation.md``).
+    """
+
+    #: peg/bore contacts: stiff (2 ms) with a hard impedance
+    contact_solref: tuple[float, float] = (0.002, 1.0)
+    contact_solimp: tuple[float, float, float] = (0.99, 0.999, 0.0005)
+    #: peg/bore friction, plastic on plastic (or lubricated metal). Whitney's
+    #: wedging condition: a peg tilted by θ makes two-point contact at a depth
+    #: l ≈ c/θ (c the diametral clearance, 5.7 mm at 3°) and can wedge if
+    #: l < µ·D (D = 12 mm); with µ = 0.5 or 1 the ±3° insertions wedge 18-23 mm deep
+    friction: float = 0.25
+    #: the grasp weld: 10 ms with a hard impedance, as the YuMi's
+    weld_solref: tuple[float, float] = (0.01, 1.0)
+    weld_solimp: tuple[float, float, float] = (0.999, 0.999, 0.001)
+    peg_mass: float = 0.005  # kg, a light plastic peg like the YuMi's plunger
 
 
 @dataclass
@@ -105,8 +211,28 @@ def _robot_with_frames(g: PegGeometry, q0: np.ndarray) -> tuple[RobotModel, pin.
     return robot, T_hole
 
 
-def _build_scene(g: PegGeometry, T_hole: pin.SE3, T_tcp0: pin.SE3) -> mujoco.MjModel:
+def _build_scene(g: PegGeometry, T_hole: pin.SE3, T_tcp0: pin.SE3, kp: np.ndarray, kd: np.ndarray,
+                 servo: PandaServo, phys: PegPhysics) -> mujoco.MjModel:
     spec = _panda_mjcf_model()
+    # the servo: a position actuator (Kp, Kd) and a feed-forward motor per arm joint,
+    # gravity through the actuators, the total clamped to the joint's torque limit
+    for i in range(7):
+        jn = f"panda_joint{i + 1}"
+        j = spec.joint(jn)
+        j.actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        j.actfrcrange = [-servo.tau_max[i], servo.tau_max[i]]
+        j.actgravcomp = True
+    for i in range(7):
+        a = spec.add_actuator()
+        a.name, a.target, a.trntype = f"servo_panda_joint{i + 1}", f"panda_joint{i + 1}", mujoco.mjtTrn.mjTRN_JOINT
+        a.set_to_position(kp=float(kp[i]), kv=float(kd[i]))
+    for i in range(7):
+        a = spec.add_actuator()
+        a.name, a.target, a.trntype = f"ff_panda_joint{i + 1}", f"panda_joint{i + 1}", mujoco.mjtTrn.mjTRN_JOINT
+        a.set_to_motor()
+    for b in spec.bodies:
+        if b.name.startswith("panda_"):
+            b.gravcomp = 1.0
     spec.option.timestep = 0.001
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     wb = spec.worldbody
@@ -121,6 +247,7 @@ def _build_scene(g: PegGeometry, T_hole: pin.SE3, T_tcp0: pin.SE3) -> mujoco.MjM
     blk = wb.add_body()
     blk.name, blk.pos, blk.quat = "body", T_hole.translation.tolist(), q_up.tolist()
     r_bore = g.peg_radius + 0.5 * g.clearance
+    bore_geoms: list[Any] = []
     n = 16
     t = 4.0 * MM
     # the bore: a ring of boxes below the chamfer
@@ -136,27 +263,33 @@ def _build_scene(g: PegGeometry, T_hole: pin.SE3, T_tcp0: pin.SE3) -> mujoco.MjM
         gm.pos = [rc * math.cos(a), rc * math.sin(a), -e - 0.5 * h]
         gm.quat = [math.cos(a / 2), 0, 0, math.sin(a / 2)]
         gm.rgba = [0.6, 0.7, 0.9, 1]
+        bore_geoms.append(gm)
     # the chamfer: boxes tilted by 45 deg whose inner faces form a cone from the
-    # bore's radius at depth e to radius + e at the rim
+    # bore's radius at depth e to radius + e at the rim. Each face ends exactly on
+    # the bore's wall at depth e (a face running on past it would stand proud of
+    # the wall, a lip that stops the peg) and runs 0.5 mm on above the rim.
     c45 = math.sqrt(0.5)
     r_mid = rb + 0.5 * e
     half_w = (r_mid + e + t) * math.tan(math.pi / n) + 0.4 * MM
+    ext = 0.5 * MM
     for k in range(n):
         a = 2 * math.pi * k / n
         q_rot = np.zeros(4)
         qz = np.array([math.cos(a / 2), 0, 0, math.sin(a / 2)])
         qy = np.array([math.cos(math.pi / 8), 0, math.sin(math.pi / 8), 0])
         mujoco.mju_mulQuat(q_rot, qz, qy)
-        rc = r_mid + 0.5 * t * c45
-        zc = -0.5 * e - 0.5 * t * c45
+        rc = r_mid + 0.5 * t * c45 + 0.5 * ext * c45
+        zc = -0.5 * e - 0.5 * t * c45 + 0.5 * ext * c45
         gm = blk.add_geom()
-        gm.type, gm.size = mujoco.mjtGeom.mjGEOM_BOX, [0.5 * t, half_w, 0.5 * e / c45 + 0.5 * MM]
+        gm.type, gm.size = mujoco.mjtGeom.mjGEOM_BOX, [0.5 * t, half_w, 0.5 * e / c45 + 0.5 * ext]
         gm.pos = [rc * math.cos(a), rc * math.sin(a), zc]
         gm.quat = q_rot.tolist()
         gm.rgba = [0.5, 0.6, 0.85, 1]
+        bore_geoms.append(gm)
     bottom = blk.add_geom()
     bottom.type, bottom.size = mujoco.mjtGeom.mjGEOM_CYLINDER, [(r_bore + 4) * MM, 2 * MM, 0]
     bottom.pos = [0, 0, -(g.bore_depth + 2) * MM]
+    bore_geoms.append(bottom)
     # the peg: a free body whose origin is its tip, axis along the tcp z
     T_tip0 = T_tcp0 * pin.SE3(np.eye(3), np.array([0.0, 0.0, g.tip_below_tcp * MM]))
     qp = np.zeros(4)
@@ -167,8 +300,12 @@ def _build_scene(g: PegGeometry, T_hole: pin.SE3, T_tcp0: pin.SE3) -> mujoco.MjM
     pg = peg.add_geom()
     pg.type, pg.size = mujoco.mjtGeom.mjGEOM_CAPSULE, [g.peg_radius * MM, 0.5 * (g.peg_length - 2 * g.peg_radius) * MM, 0]
     pg.pos = [0, 0, -0.5 * g.peg_length * MM]
-    pg.mass = 0.005  # a light plastic peg, like the YuMi's plunger
+    pg.mass = phys.peg_mass
     pg.rgba = [0.9, 0.6, 0.2, 1]
+    for gm in bore_geoms + [pg]:
+        gm.solref = list(phys.contact_solref)
+        gm.solimp = list(phys.contact_solimp) + [0.5, 2.0]
+        gm.friction = [phys.friction, 0.005, 0.0001]
     # the held peg does not collide with the hand that holds it (the weld models the grip)
     for bname in ("panda_link6", "panda_link7", "panda_link8", "panda_hand", "panda_leftfinger", "panda_rightfinger"):
         if spec.body(bname) is not None:
@@ -177,7 +314,8 @@ def _build_scene(g: PegGeometry, T_hole: pin.SE3, T_tcp0: pin.SE3) -> mujoco.MjM
     eq = spec.add_equality()
     eq.type, eq.name1, eq.name2, eq.name = mujoco.mjtEq.mjEQ_WELD, "panda_link7", "plunger", "grasp"
     eq.objtype = mujoco.mjtObj.mjOBJ_BODY
-    eq.solref = [0.01, 1.0]
+    eq.solref = list(phys.weld_solref)
+    eq.solimp = list(phys.weld_solimp) + [0.5, 2.0]
     cam = wb.add_camera()
     cam.name = "overview"
     cam.pos = (T_hole.translation + np.array([0.6, -0.6, 0.4])).tolist()
@@ -187,9 +325,13 @@ def _build_scene(g: PegGeometry, T_hole: pin.SE3, T_tcp0: pin.SE3) -> mujoco.MjM
 
 
 class PandaPegCell:
-    """The Panda peg-in-hole cell (the :class:`~forceskills.sim.cell.Cell` protocol)."""
+    """The Panda peg-in-hole cell (the :class:`~forceskills.sim.cell.Cell` protocol).
 
-    def __init__(self, params: Mapping[str, Any] | None = None) -> None:
+    ``servo`` and ``physics`` default to :class:`PandaServo` and :class:`PegPhysics`.
+    """
+
+    def __init__(self, params: Mapping[str, Any] | None = None, servo: PandaServo | None = None,
+                 physics: PegPhysics | None = None) -> None:
         p = dict(params or {})
         unknown = set(p) - set(PANDA_PARAMS)
         if unknown:
@@ -200,6 +342,8 @@ class PandaPegCell:
         self.g = PegGeometry(clearance=float(p.get("clearance_mm", 0.3)))
         self.scene = _Scene(self.g)
         self.params = p
+        self.servo = servo or PandaServo()
+        self.physics = physics or PegPhysics()
         robot, T_hole = _robot_with_frames(self.g, Q_READY)
         self.robot = robot
         rel = PoseTask(robot, "peg_tip", "hole", COMPONENTS, name="rel")
@@ -208,12 +352,20 @@ class PandaPegCell:
         data = robot.model.createData()
         pin.framesForwardKinematics(robot.model, data, Q_READY)
         T_tcp0 = pin.SE3(data.oMf[robot.frame_id("tcp")])
-        self.model = _build_scene(self.g, T_hole, T_tcp0)
+        # servo gains on the diagonal inertia at the start pose
+        # (the controller's model; MuJoCo's mass matrix of the same URDF agrees to 1e-15)
+        mdiag = np.diag(pin.crba(robot.model, data, Q_READY)).copy()
+        self.kp, self.kd = self.servo.gains(mdiag)
+        self.tau_max = np.asarray(self.servo.tau_max, dtype=float)
+        self.model = _build_scene(self.g, T_hole, T_tcp0, self.kp, self.kd, self.servo, self.physics)
         self.data = mujoco.MjData(self.model)
         m, d = self.model, self.data
         self._qadr = np.array([m.joint(f"panda_joint{i}").qposadr[0] for i in range(1, 8)])
         self._dadr = np.array([m.joint(f"panda_joint{i}").dofadr[0] for i in range(1, 8)])
+        self._servo = slice(m.actuator("servo_panda_joint1").id, m.actuator("servo_panda_joint7").id + 1)
+        self._ff = slice(m.actuator("ff_panda_joint1").id, m.actuator("ff_panda_joint7").id + 1)
         d.qpos[self._qadr] = Q_READY
+        d.ctrl[self._servo] = Q_READY
         self._eq = m.equality("grasp").id
         mujoco.mj_forward(m, d)
         # weld the peg where it is now (relative pose at the start)
@@ -228,36 +380,65 @@ class PandaPegCell:
         m.eq_data[self._eq, 6:10] = rq
         d.eq_active[self._eq] = 1
         mujoco.mj_forward(m, d)
-        # servo: joint PD, bandwidth 150 rad/s on the diagonal of the plant's mass matrix
-        M = np.zeros((m.nv, m.nv))
-        mujoco.mj_fullM(m, M, d.qM) if hasattr(d, "qM") else mujoco.mj_fullM(m, d, M)
-        mdiag = np.diag(M)[self._dadr]
-        w = 150.0
-        self.kp = mdiag * w * w
-        self.kd = 2.0 * mdiag * w
-        self.tau_max = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
         self.substeps = int(round(self.ts / m.opt.timestep))
         self.time = 0.0
         self.wall_time = 0.0
-        self.info: dict[str, Any] = {"look_and_move": "not used (no cap)", "robot": "panda"}
+        self.info: dict[str, Any] = {"look_and_move": "not used (no cap)", "robot": "panda",
+                                     "servo": self.servo, "physics": self.physics}
         self.rng = np.random.default_rng(int(p.get("seed", 0)))
         self.torque_noise = float(p.get("torque_noise_Nm", 0.01))
         n = 7
-        self.observer = MomentumObserver(robot, gain=float(p.get("observer_gain", 60.0)))
+        # the observer's model is the URDF's (Pinocchio), with its joint damping as known friction
+        friction = FrictionModel(np.asarray(robot.model.damping, dtype=float).copy(), np.zeros(n))
+        self.observer = MomentumObserver(robot, gain=float(p.get("observer_gain", 60.0)), friction=friction)
         self.estimator = WrenchEstimator.single(self.controller.m, n)
+        self._true_estimator = WrenchEstimator.single(self.controller.m, n)
         self._q_cmd = Q_READY.copy()
         self._v_cmd = np.zeros(n)
-        self._tau = np.zeros(n)
-        self._tau_ext = np.zeros(n)
         self._mu = np.zeros(self.controller.m)
         self._mu_true = np.zeros(self.controller.m)
         self._first = True
         self._stack = TaskJacobianStack(self.controller)
+        # ---- servo reference and measurement work arrays (the hot loop allocates nothing it can avoid)
+        N, dt = self.substeps, float(m.opt.timestep)
+        # reference samples over a period, from the last command (q_k, q̇_k) with the constant
+        # acceleration that reaches q̇_{k+1}: the controller's own double-integrator path (34);
+        # positions at the start of each physics step (the stiffness acts on the state the
+        # step integrates from), velocities at its end (implicitfast integrates the damping
+        # at the new velocity)
+        self._s0 = (np.arange(N) * dt)[:, None]
+        self._s1 = self._s0 + dt
+        self._half_s0sq = 0.5 * self._s0 * self._s0
+        self._qr = np.zeros((N, n))
+        self._vr = np.zeros((N, n))
+        self._tmpN = np.zeros((N, n))
+        self._aff = np.zeros(n)
+        self._a_nv = np.zeros(m.nv)
+        self._Ma_nv = np.zeros(m.nv)
+        self._tff = np.zeros(n)
+        self._tau = np.zeros(n)  # the mean motor torque over the last period (the measurement)
+        self._tau_sum = np.zeros(n)
+        self._tau_step = np.zeros(n)
+        self._sat_corr = np.zeros(n)
+        self._v_start = np.zeros(n)
+        self._v_prev = np.zeros(n)
+        self._tmp = np.zeros(n)
+        self._nbuf = np.zeros(n)
+        self._sat = self.tau_max * (1.0 - 1e-9)
+        self._satmask = np.zeros(n, dtype=bool)
+        self._q_meas = np.zeros(n)
+        self._v_meas = np.zeros(n)
+        self._q_true = np.zeros(n)
+        self._tau_ext = np.zeros(n)
+        self._tau_ext_sum = np.zeros(n)
+        self._internal = np.zeros(m.nv)
+        self._have_tau = False
         self._hooks: list[tuple[int, Callable[["PandaPegCell"], None]]] = []
         self._renderer: mujoco.Renderer | None = None
         self._recording: dict[str, Any] | None = None
         self.frames: list[np.ndarray] = []
         self.cycles = 0
+        self.resyncs = 0
         self.grippers = {"follower": True, "leader": True}
 
     # ------------------------------------------------------------------ cycle
@@ -267,11 +448,21 @@ class PandaPegCell:
         return self._stack.evaluate(q)
 
     def read(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Measured q, q̇ and µ = (Jᵀ)† r (44), r the momentum observer's residual (42)-(43)
+        fed with the measured motor torque (plus white noise ``torque_noise_Nm``)."""
         t0 = _time.perf_counter()
         d = self.data
-        q = d.qpos[self._qadr].copy()
-        v = d.qvel[self._dadr].copy()
-        tau = self._tau + (self.rng.normal(0.0, self.torque_noise, 7) if self.torque_noise > 0 else 0.0)
+        q, v = self._q_meas, self._v_meas
+        d.qpos.take(self._qadr, out=q)
+        d.qvel.take(self._dadr, out=v)
+        if not self._have_tau:  # before the first period: the holding torque
+            self._tau[:] = d.qfrc_actuator[self._dadr]
+        tau = self._tau
+        if self.torque_noise > 0:
+            self.rng.standard_normal(out=self._nbuf)
+            self._nbuf *= self.torque_noise
+            self._nbuf += self._tau
+            tau = self._nbuf
         if self._first:
             self.observer.reset(q, v)
             self._first = False
@@ -280,31 +471,79 @@ class PandaPegCell:
             r = self.observer.update(q, v, tau, self.ts)
         self.estimator.estimate(self._jacobian(q), r, out=self._mu)
         self.wall_time += _time.perf_counter() - t0
-        if float(np.max(np.abs(self._q_cmd - q))) > 0.02:  # a blocked arm: re-synchronise
+        e = self._tmp
+        np.subtract(self._q_cmd, q, out=e)
+        np.abs(e, out=e)
+        if e.max() > RESYNC_RAD:  # a blocked arm: re-synchronise the command to the measurement
             self._q_cmd[:], self._v_cmd[:] = q, v
+            self.resyncs += 1
         return self._q_cmd, self._v_cmd, self._mu
 
     def write(self, q_next: np.ndarray, v_next: np.ndarray) -> None:
+        """Servo along the controller's path to (q_{k+1}, q̇_{k+1}) over one period (``substeps`` physics steps)."""
         t0 = _time.perf_counter()
         m, d = self.model, self.data
-        q0, v0 = self._q_cmd.copy(), self._v_cmd.copy()
-        a = (np.asarray(v_next) - v0) / self.ts
-        self._tau[:] = 0.0
-        self._tau_ext[:] = 0.0
+        dadr, kd = self._dadr, self.kd
+        q0, v0 = self._q_cmd, self._v_cmd
+        a = self._aff
+        np.subtract(v_next, v0, out=a)
+        a /= self.ts
+        # q_ref(s) = q_k + q̇_k s + ½ a s², q̇_ref(s) = q̇_k + a s
+        qr, vr, tmp = self._qr, self._vr, self._tmpN
+        np.multiply(self._s0, v0, out=qr)
+        np.multiply(self._half_s0sq, a, out=tmp)
+        qr += tmp
+        qr += q0
+        np.multiply(self._s1, a, out=vr)
+        vr += v0
+        # motor command per step: Kd q̇_ref + [M(q) a + C(q, q̇) q̇] (the plant's own model, once per
+        # period); g(q) goes through actuatorgravcomp
+        tff = self._tff
+        if self.servo.feedforward:
+            self._a_nv[dadr] = a
+            mujoco.mj_mulM(m, d, self._Ma_nv, self._a_nv)
+            d.qfrc_bias.take(dadr, out=tff)
+            d.qfrc_gravcomp.take(dadr, out=self._tmp)
+            tff -= self._tmp
+            self._Ma_nv.take(dadr, out=self._tmp)
+            tff += self._tmp
+        else:
+            tff[:] = 0.0
+        self._tau_sum[:] = 0.0
+        self._tau_ext_sum[:] = 0.0
+        self._sat_corr[:] = 0.0
+        ctrl, qvel, qfrc = d.ctrl, d.qvel, d.qfrc_actuator
+        ts_, vp, sat = self._tau_step, self._v_prev, self._satmask
+        qvel.take(dadr, out=self._v_start)
         for k in range(self.substeps):
-            s = (k + 1) * m.opt.timestep
-            qr = q0 + v0 * s + 0.5 * a * s * s
-            vr = v0 + a * s
-            q = d.qpos[self._qadr]
-            v = d.qvel[self._dadr]
-            tau = self.kp * (qr - q) + self.kd * (vr - v) + d.qfrc_bias[self._dadr]
-            np.clip(tau, -self.tau_max, self.tau_max, out=tau)
-            d.qfrc_applied[self._dadr] = tau
+            ctrl[self._servo] = qr[k]
+            np.multiply(vr[k], kd, out=ts_)
+            ts_ += tff
+            ctrl[self._ff] = ts_
+            qvel.take(dadr, out=vp)
             mujoco.mj_step(m, d)
-            self._tau += tau
-            self._tau_ext += d.qfrc_constraint[self._dadr]
-        self._tau /= self.substeps
-        self._tau_ext /= self.substeps
+            qfrc.take(dadr, out=ts_)
+            self._tau_sum += ts_
+            np.abs(ts_, out=ts_)
+            np.greater_equal(ts_, self._sat, out=sat)
+            if sat.any():  # a clamped joint: MuJoCo drops its implicit damping term
+                qvel.take(dadr, out=self._tmp)
+                vp -= self._tmp
+                vp *= kd
+                vp *= sat
+                self._sat_corr -= vp
+            self._accumulate_truth()
+        # the torque applied over the period: implicitfast integrates the damping at the new
+        # velocity, τ_n = f(q̇_n) − Kd (q̇_{n+1} − q̇_n); summed over the period the correction
+        # telescopes to −Kd (q̇_end − q̇_start)
+        qvel.take(dadr, out=self._tmp)
+        self._tmp -= self._v_start
+        self._tmp *= kd
+        self._tau_sum -= self._tmp
+        self._tau_sum += self._sat_corr
+        np.divide(self._tau_sum, self.substeps, out=self._tau)
+        np.divide(self._tau_ext_sum, self.substeps, out=self._tau_ext)
+        self._have_tau = True
         self._q_cmd[:] = q_next
         self._v_cmd[:] = v_next
         self.time += self.ts
@@ -317,12 +556,44 @@ class PandaPegCell:
             if self.cycles % every == 0:
                 fn(self)
 
+    def _accumulate_truth(self) -> None:
+        """τ_ext on the arm joints in the step just taken: the constraint forces (the
+        grasp weld, contacts on the arm) minus the joints' own limit forces, plus
+        any torque a test applies (``qfrc_applied``)."""
+        d, m = self.data, self.model
+        internal = self._internal
+        np.copyto(internal, d.qfrc_constraint)
+        ne, nf, nl = d.ne, d.nf, d.nl
+        for i in range(ne + nf, ne + nf + nl):
+            if d.efc_type[i] != _LIMIT_JOINT:
+                continue
+            jid = int(d.efc_id[i])
+            lo, hi = m.jnt_range[jid]
+            sgn = 1.0 if d.qpos[m.jnt_qposadr[jid]] < 0.5 * (lo + hi) else -1.0
+            internal[m.jnt_dofadr[jid]] -= sgn * d.efc_force[i]
+        internal += d.qfrc_applied
+        self._tau_ext_sum += internal[self._dadr]
+
     # ------------------------------------------------------------- the rest
     def true_wrench(self) -> np.ndarray:
-        """The constraint torques on the arm (the weld holding the peg) through the same (Jᵀ)†."""
-        q = self.data.qpos[self._qadr].copy()
-        return WrenchEstimator.single(self.controller.m, 7).estimate(self._jacobian(q), self._tau_ext,
-                                                                      out=self._mu_true)
+        """The true τ_ext on the arm (the weld holding the peg) through the same (Jᵀ)†, for evaluation only."""
+        q = self._q_true
+        self.data.qpos.take(self._qadr, out=q)
+        return self._true_estimator.estimate(self._jacobian(q), self._tau_ext, out=self._mu_true)
+
+    @property
+    def measured_torque(self) -> np.ndarray:
+        """Mean motor torque over the last period (noise-free), N·m."""
+        return self._tau
+
+    @property
+    def residual(self) -> np.ndarray:
+        """The observer's last r ≈ τ_ext (N·m)."""
+        return self.observer.r
+
+    def true_external_torque(self) -> np.ndarray:
+        """Mean τ_ext on the arm joints over the last period (N·m)."""
+        return self._tau_ext
 
     def spring_force(self) -> float:
         return 0.0

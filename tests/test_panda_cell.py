@@ -1,0 +1,104 @@
+"""The Panda peg-in-hole cell (``robot=panda``): the same insertion program on another robot.
+
+Every run is a real MuJoCo simulation of ``examples/plunger_insertion.task``
+on the Panda cell (``sim/panda_cell.py``), the wrench estimated by the
+momentum observer; the true wrench (the grasp weld's constraint force on the
+arm) is used for the assertions only.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+from forceskills.scenarios import run_scenario
+from forceskills.sim.panda_cell import PegGeometry
+
+GEOMETRY = PegGeometry()
+#: how far off the bore's axis the tip can sit inside it: the bore is a 16-gon
+#: whose faces are at the bore radius, its corners 1/cos(π/16) further out (mm)
+MAX_LATERAL_MM = GEOMETRY.bore_radius / math.cos(math.pi / 16) - GEOMETRY.peg_radius
+
+
+def _panda(**kw: Any) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    sink: list[Any] = []
+    rep = run_scenario("peg-in-hole", {"robot": "panda", **kw}, outcome_sink=sink)
+    return rep, sink[0].series
+
+
+def _entries(rep: dict[str, Any], state: str) -> list[float]:
+    return [float(e["t"]) for e in rep["trace"] if e["state"] == state]
+
+
+def test_the_same_program_runs_unchanged_on_a_panda() -> None:
+    """robot=panda: the Panda cell (MuJoCo, example-robot-data's URDF, a fixed hole)
+    runs examples/plunger_insertion.task unchanged through its states."""
+    rep = run_scenario("peg-in-hole", {"robot": "panda"})
+    states = [e["state"] for e in rep["trace"]]
+    assert states[:3] == ["approach", "insert", "stopping"]
+    assert rep["metrics"]["insertion_depth_mm"] > 5.0  # the peg went into the chamfered bore
+    assert rep["controller"]["qp_failures"] == 0
+
+
+def test_panda_inserts_the_peg() -> None:
+    rep, _ = _panda()
+    m = rep["metrics"]
+    assert rep["success"] and m["inserted"], rep["trace"]
+    assert [e["state"] for e in rep["trace"]][-1] == "done"
+    # at the bore's bottom (the tip may press into it by the contacts' softness) and on its axis
+    assert abs(m["insertion_depth_mm"] - GEOMETRY.bore_depth) <= 0.5
+    assert m["insertion_lateral_mm"] <= MAX_LATERAL_MM
+    # no faster than the travel (gap + bore) at the program's 75 mm/s, and no long jam
+    assert (GEOMETRY.gap + GEOMETRY.bore_depth) / 75.0 <= m["insertion_time_s"] <= 1.5
+    assert rep["controller"]["qp_failures"] == 0
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_panda_force_estimate_in_free_motion(seed: int) -> None:
+    """Before the first touch the estimate carries no bias the admittance could
+    integrate into a drift (it was 0.06-0.3 N with the former servo). Measured
+    over seeds 0-5: |bias| <= 0.009 N, |error| <= 0.057 N per axis."""
+    rep, s = _panda(seed=seed)
+    t = s["t"]
+    t_ins = _entries(rep, "insert")[0]
+    true = np.stack([s["Fx_true_N"], s["Fy_true_N"], s["Fz_true_N"]], axis=1)
+    est = np.stack([s["Fx_est_N"], s["Fy_est_N"], s["Fz_est_N"]], axis=1)
+    weight = true[(t > t_ins) & (t < t_ins + 0.05)].mean(axis=0)  # the held peg's weight
+    touch = t[(t > t_ins) & (np.linalg.norm(true - weight, axis=1) > 0.2)][0]
+    free = (t >= t_ins + 0.2) & (t <= touch - 0.02)  # after the start's transient, before the touch
+    assert free.sum() >= 50
+    err = est[free] - true[free]
+    assert np.all(np.abs(err.mean(axis=0)) < 0.02), err.mean(axis=0)
+    assert np.all(np.abs(err).max(axis=0) < 0.1), np.abs(err).max(axis=0)
+
+
+def test_panda_force_estimate_while_pressing_on_the_bottom() -> None:
+    """The last 0.1 s of the stop, the peg pressed on the bore's bottom with ~20 N:
+    the observer (K_R = 60 1/s) lags the slowly decaying force. Measured (seeds
+    0-2): rms error 0.63-0.64 N, bias -0.42 N."""
+    rep, s = _panda()
+    t = s["t"]
+    rel = _entries(rep, "release")[0]
+    held = (t >= rel - 0.1) & (t < rel)
+    f_true = s["Fz_true_N"][held]
+    err = s["Fz_est_N"][held] - f_true
+    assert np.all(np.abs(f_true) > 5.0)  # it is pressing
+    assert float(np.sqrt(np.mean(err**2))) < 1.0
+    assert abs(float(err.mean())) < 0.8
+
+
+@pytest.mark.parametrize("offsets", [{"x_offset_mm": 2.0}, {"x_offset_mm": -2.0}, {"phi_offset_deg": 3.0},
+                                     {"phi_offset_deg": -3.0}],
+                         ids=lambda d: ",".join(f"{k}={v}" for k, v in d.items()))
+def test_panda_inserts_with_offsets(offsets: dict[str, float]) -> None:
+    """The chamfer stops the offset peg (|Fz| >= 1 N), the admittance lets it
+    slide in, the force drops below 0.5 N and the insertion resumes (6.3)."""
+    rep, _ = _panda(**offsets)
+    m = rep["metrics"]
+    assert rep["success"] and m["inserted"], rep["trace"]
+    assert m["insertion_resumes"] >= 1
+    assert abs(m["insertion_depth_mm"] - GEOMETRY.bore_depth) <= 0.5
+    assert m["insertion_lateral_mm"] <= MAX_LATERAL_MM
