@@ -59,6 +59,8 @@ def _overrides(name: str, p: dict[str, Any]) -> dict[str, float]:
     out: dict[str, float] = {}
     if name in ("peg-in-hole", "pipette") and p.get("speed_mm_s") is not None and not p.get("program"):
         out["ins.speed"] = float(p["speed_mm_s"]) / 1000.0
+    if name in ("cap-rotation", "pipette") and p.get("switch_force_N") is not None and not p.get("program"):
+        out["cap.f_switch"] = float(p["switch_force_N"])
     return out
 
 
@@ -181,29 +183,32 @@ def _cap_metrics(trace: list[dict[str, Any]], s: dict[str, np.ndarray], states: 
     return out
 
 
-#: how far from the slot's end a locked pin may sit (deg), how much the cap may
-#: tilt on the body (deg); the height tolerance is the slot leg's height
-LOCK_ANGLE_TOL_DEG = 3.0
-LOCK_TILT_TOL_DEG = 2.0
+#: how far past the slot's end a latched cap may read (deg): the pins' contact
+#: compliance and the angle's measurement through the part poses
+LOCK_PAST_STOP_DEG = 3.0
 
 
 def _cap_lock(cell: Any) -> dict[str, Any] | None:
     """Where the cap sits on the body, from the scene (None without a cap).
 
-    Locked: turned to within ``LOCK_ANGLE_TOL_DEG`` of the slot's end
-    (``stop_angle_deg``), tilted less than ``LOCK_TILT_TOL_DEG``, and its
-    frame within one slot-leg height of the rim plane (the pins are in the
-    legs, not under the skirt). ``cap_height_mm`` is the cap frame's height
-    above its locked, unloaded position."""
+    Latched (``cap_locked``): the pins have left the vertical entries for the
+    legs (``cap_turn_deg`` >= ``latch_angle_deg``, 11.8° by default) and are
+    not past the slots' ends (<= ``stop_angle_deg`` + ``LOCK_PAST_STOP_DEG``),
+    and the cap frame is within one leg height of the rim plane (the pins are
+    in the legs, not under the skirt). ``cap_height_mm`` is the cap frame's
+    height above its locked, unloaded position; ``cap_tilt_deg`` the angle
+    between the cap's and the body's axes (reported, not judged: the skirt's
+    play admits the paper's 5° misalignment, see PipetteGeometry).
+    """
     angle = getattr(cell, "cap_angle_deg", None)
     geometry = getattr(getattr(cell, "scene", None), "geometry", None)
-    if not callable(angle) or geometry is None or not hasattr(geometry, "stop_angle_deg"):
+    if not callable(angle) or geometry is None or not hasattr(geometry, "latch_angle_deg"):
         return None
     turn = float(angle())
     rel = cell.part_pose("body").inverse() * cell.part_pose("cap")
     height = float(rel.translation[2] * 1000.0)
     tilt = math.degrees(math.acos(max(-1.0, min(1.0, float(rel.rotation[2, 2])))))
-    locked = (abs(turn - geometry.stop_angle_deg) <= LOCK_ANGLE_TOL_DEG and tilt <= LOCK_TILT_TOL_DEG
+    locked = (geometry.latch_angle_deg <= turn <= geometry.stop_angle_deg + LOCK_PAST_STOP_DEG
               and abs(height) <= geometry.leg_height)
     return {"cap_turn_deg": turn, "cap_height_mm": height, "cap_tilt_deg": tilt, "cap_locked": bool(locked)}
 
@@ -223,7 +228,7 @@ def _make_cell(name: str, p: dict[str, Any]) -> Any:
         from forceskills.sim.mujoco_cell import make_pipette_cell
     except ImportError as exc:  # pragma: no cover
         raise ConfigError(f"the MuJoCo cell is not available: {exc}") from None
-    cell_keys = {k: v for k, v in p.items() if k not in ("program", "speed_mm_s", "robot", "max_time_s")}
+    cell_keys = {k: v for k, v in p.items() if k not in ("program", "speed_mm_s", "switch_force_N", "robot", "max_time_s")}
     if p.get("robot", "yumi") == "panda":
         from forceskills.sim.panda_cell import make_panda_cell
 
@@ -379,17 +384,23 @@ register(Scenario(
     lambda p, o: _run("peg-in-hole", p, o),
     renders=True,
 ))
+#: the paper switches to the rotation at F_z^thr,up = F_max = 0.5 N: on the
+#: boundary of the invariant set, so the estimate's lag puts the true force
+#: above F_max at the switch (docs/simulation.md, "The entry transient")
+_CAP = (Param("switch_force_N", 0.5, "N", "F_z^thr,up: |Fz| that ends the approach and starts the rotation (the "
+              "program's cap.f_switch)", float, 0.05, 5.0),)
+
 register(Scenario(
     "cap-rotation",
     "phase 2 (section 7): force-constrained rotation of the bayonet cap (examples/cap_rotation.task)",
-    _COMMON,
+    _COMMON + _CAP,
     lambda p, o: _run("cap-rotation", p, o),
     renders=True,
 ))
 register(Scenario(
     "pipette",
     "section 8: insertion, cap grasp, look-and-move alignment, cap rotation (examples/pipette.task)",
-    _COMMON,
+    _COMMON + _CAP,
     lambda p, o: _run("pipette", p, o),
     renders=True,
 ))

@@ -780,7 +780,7 @@ class MujocoCell:
         if name in ("cap_approach", "cap_aligned", "cap_contact"):
             psi = self._aligned_psi()
             v = ps.cap_rel_pose(g, name, psi)
-            return self._as_axes("rel", self._off(v, g.cap_tcp * ps.MM, psi=True) if name != "cap_contact" else v)
+            return self._as_axes("rel", self._off(v, g.cap_tip * ps.MM, psi=True) if name != "cap_contact" else v)
         return None
 
     def _cap_grasp_world(self) -> pin.SE3:

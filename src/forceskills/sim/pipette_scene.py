@@ -95,11 +95,18 @@ class PipetteGeometry:
     # bayonet (pins on the body, L slots in the cap's skirt)
     pin_depth: float = 5.0  # pin axis below the rim
     pin_radius: float = 0.8
-    pin_reach: float = 1.5  # pin tip beyond the body's outer surface
-    skirt_clearance: float = 0.3  # radial, skirt to body
-    skirt_thickness: float = 1.5
+    pin_reach: float = 2.2  # pin tip beyond the body's outer surface: 1.5 into the skirt wall (0.8 with the skirt 0.7 off-centre)
+    # The skirt's play is designed for the misalignment the paper tests (7.3:
+    # 5° on φ and θ, 7.07° combined): a sleeve tilted by α slides over the
+    # body to an engagement h only while h·tan α <= 2·(radial clearance), so
+    # seating 11.8 mm deep at 7.07° needs 0.73 mm; the two pins, 21 mm apart,
+    # sit at heights that differ by 21·sin 5° = 1.8 mm in a cap tilted 5° about
+    # the axis across them, so the leg is the pin (1.6) plus 2.0 high. With
+    # 0.3 mm and 2.4 mm the tilted skirt jams 5 mm on (docs/simulation.md).
+    skirt_clearance: float = 0.7  # radial, skirt to body
+    skirt_thickness: float = 2.0
     slot_width: float = 3.2  # vertical entry of the L
-    leg_height: float = 2.4  # horizontal leg of the L
+    leg_height: float = 3.6  # horizontal leg of the L
     entry_length: float = 4.0  # vertical entry below the leg
     stop_angle_deg: float = 30.0  # cap rotation from the entry to the stop
     skirt_top: float = 16.0  # top of the skirt above the rim (cap locked)
@@ -169,6 +176,12 @@ class PipetteGeometry:
         return self.knob_top - self.knob_tcp
 
     @property
+    def cap_tip(self) -> float:
+        """Height of the follower TCP above the skirt's bottom edge: the cap's
+        leading end, about which the ``phi/theta`` offsets tilt it."""
+        return self.cap_tcp - self.skirt_bottom
+
+    @property
     def plunger_tcp(self) -> float:
         """Height of the follower TCP above the plunger's tip."""
         return self.rod_length + self.stem_tcp
@@ -181,6 +194,12 @@ class PipetteGeometry:
     @property
     def r_pin_mid(self) -> float:
         return 0.5 * (self.r_skirt_in + self.r_skirt_out)
+
+    @property
+    def latch_angle_deg(self) -> float:
+        """Cap rotation (deg from the entry) past which the pins have left the
+        vertical entries for the legs: the cap can no longer be lifted off."""
+        return math.degrees(self.entry_half_angle + math.asin(self.pin_radius / self.r_pin_mid))
 
     @property
     def drop_tolerance_deg(self) -> float:
@@ -867,15 +886,22 @@ def build_pipette_scene(phase: str = "insertion", clearance_mm: float = 0.3, sti
                       stiffness=float(stiffness_N_m), layout=layout, info=info)
 
 
+#: how far the skirt is around the body's rim at ``cap_aligned`` (mm)
+SKIRT_OVERLAP_MM = 2.6
+
+
 def cap_rel_pose(g: PipetteGeometry, name: str, psi: float = 0.0) -> np.ndarray:
     """Rel poses of the follower TCP holding the cap (grasp yaw already folded into ψ).
 
     ``cap_approach``: cap 31 mm above its locked position; ``cap_aligned``:
-    8 mm above (1.6 mm above where a misaligned skirt would sit on the
+    the skirt's bottom :data:`SKIRT_OVERLAP_MM` below the rim, around the
+    body, which keeps the admittance from drifting it off during the slow
+    approach (and 1.6 mm above where a misaligned skirt would sit on the
     pins); ``cap_contact``: where the pins touch the leg's upper edge.
     """
     z_lock = -g.cap_tcp * MM
-    lift = {"cap_approach": 0.031, "cap_aligned": 0.008, "cap_contact": 0.0}[name]
+    aligned = (-g.skirt_bottom - SKIRT_OVERLAP_MM) * MM
+    lift = {"cap_approach": 0.031, "cap_aligned": aligned, "cap_contact": 0.0}[name]
     return np.array([0.0, 0.0, z_lock - lift, 0.0, 0.0, psi])
 
 
