@@ -1,4 +1,4 @@
-"""Micro-benchmark (not a test): x, J and J̇q̇ of the dual-arm relative task.
+"""Micro-benchmark (not a test): x, J and J̇q̇ (and x, J alone) of the dual-arm relative task.
 
 Run: python benchmarks/bench_tasks.py
 """
@@ -33,6 +33,14 @@ def main(n: int = 5000) -> None:
     for k in range(n):
         robot.update_kinematics(qs[k % 64], vs[k % 64])
     print(f"  of which Pinocchio kinematics pass: {(time.perf_counter() - t0) / n * 1e6:.1f} us")
+    # x and J only (the wrench estimators' evaluation: no velocities)
+    for k in range(n):
+        q = qs[k % 64]
+        t0 = time.perf_counter()
+        task.evaluate_jacobian(q)
+        times[k] = time.perf_counter() - t0
+    us = times * 1e6
+    print(f"x + J only (evaluate_jacobian): median {np.median(us):.1f} us   p99 {np.percentile(us, 99):.1f} us")
 
 
 if __name__ == "__main__":

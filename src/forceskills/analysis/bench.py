@@ -9,19 +9,24 @@
 * ``mink_single_arm``: ``mink.solve_ik`` with one frame task, configuration
   and velocity limits, on the same right-arm model (the YuMi MJCF with the
   left arm and the fingers removed), in the same run;
-* ``ratio_dual_arm_to_mink``: dual-arm median over mink median.
+* ``ratio_dual_arm_to_mink``: dual-arm median over mink median;
+* ``pipette``: the real-time factor of a full ``pipette`` run on the MuJoCo
+  cell (target: 10), with the wall time per control cycle split into MuJoCo's
+  physics steps, the cell's own Python (servo loop, observer, estimator) and
+  the rest (controller, executor, the run's recorder).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
 import json
 import math
 import platform
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -207,7 +212,18 @@ def _print(report: dict[str, Any]) -> None:
     p999 = report["dual_arm"]["cycle_us"]["p999"]
     print(f"dual_arm p99.9: {p999:.0f} us (target < 1000 us for a 1 kHz loop: {'met' if p999 < 1000 else 'NOT met'})")
     for key, val in report.items():
-        if key.startswith("pipette") or key.startswith("campaign"):
+        if key == "pipette" and "real_time_factor" in val:
+            rtf = val["real_time_factor"]
+            print(f"pipette: real-time factor {rtf:.2f} ({val['sim_time_s']:.1f} s simulated in "
+                  f"{val['wall_time_s']:.1f} s; target >= {val['target_real_time_factor']:.0f}: "
+                  f"{'met' if rtf >= val['target_real_time_factor'] else 'NOT met'})")
+            b = val.get("breakdown_us_per_cycle")
+            if b:
+                print(f"  per control cycle ({val['cycles']} cycles): {b['total']:.0f} us = physics (mj_step x "
+                      f"{val['physics_steps'] // max(1, val['cycles'])}) {b['physics_mj_step']:.0f} + cell Python "
+                      f"{b['cell_python']:.0f} + controller/executor/recorder {b['controller_executor_recorder']:.0f};"
+                      f" physics alone bounds the factor at {val['real_time_factor_bound_by_physics']:.1f}")
+        elif key.startswith(("pipette", "campaign")):
             print(f"{key}: {val}")
 
 
@@ -234,23 +250,86 @@ def register(sub: argparse._SubParsersAction) -> None:
     b = sub.add_parser("bench", help="timing benchmarks: controller cycle (single and dual arm) against mink")
     b.add_argument("--cycles", type=int, default=5000, help="timed cycles per benchmark (default 5000)")
     b.add_argument("--report", metavar="FILE.json", help="write the JSON report")
+    b.add_argument("--pipette-runs", type=int, default=1, metavar="N",
+                   help="full pipette runs for the real-time factor (median reported; default 1)")
     b.set_defaults(func=_cmd_bench)
 
 from forceskills.analysis.campaign import bench_campaign as _bench_campaign  # noqa: E402
 EXTRA_BENCHES.append(_bench_campaign)
 
 
+@contextlib.contextmanager
+def _capturing_cells(cells: list[Any]) -> Iterator[None]:
+    """Collect the MuJoCo cells built while the block runs (for their timers)."""
+    import forceskills.sim.mujoco_cell as mc
+
+    make = mc.make_pipette_cell
+
+    def capture(*a: Any, **k: Any) -> Any:
+        cell = make(*a, **k)
+        cells.append(cell)
+        return cell
+
+    mc.make_pipette_cell = capture  # type: ignore[assignment]
+    try:
+        yield
+    finally:
+        mc.make_pipette_cell = make  # type: ignore[assignment]
+
+
+def _physics_seconds(cell: Any) -> tuple[float | None, int]:
+    """Wall seconds MuJoCo spent in mj_step (its own timer) and the number of steps."""
+    import mujoco
+
+    if cell is None:
+        return None, 0
+    t = cell.data.timer[int(mujoco.mjtTimer.mjTIMER_STEP)]
+    return (float(t.duration) if t.number else None), int(t.number)
+
+
 def bench_pipette(args: argparse.Namespace) -> dict[str, Any]:
-    """Real-time factor of a full ``pipette`` run (simulated over wall seconds, one process)."""
+    """Real-time factor of full ``pipette`` runs (simulated over wall seconds, one
+    process, median of ``--pipette-runs``) and where the wall time goes: MuJoCo's
+    physics steps (its own timer), the rest of the cell's read()/write() (servo
+    loop, measurement, observer, wrench estimate), and everything else per
+    cycle (controller, executor, the run's recorder with the true wrench)."""
     from forceskills.scenarios import run_scenario
 
-    print("  pipette run for the real-time factor...", flush=True)
-    t0 = time.perf_counter()
-    rep = run_scenario("pipette", {})
-    wall = time.perf_counter() - t0
-    return {"pipette": {"real_time_factor": rep["sim_time_s"] / wall, "sim_time_s": rep["sim_time_s"],
-                        "wall_time_s": wall, "assembled": rep["metrics"].get("assembled"),
-                        "controller_cycle_us": rep["controller"]["cycle_us"], "target_real_time_factor": 10.0}}
+    n = max(1, int(getattr(args, "pipette_runs", 1) or 1))
+    runs: list[dict[str, Any]] = []
+    for k in range(n):
+        print(f"  pipette run {k + 1}/{n} for the real-time factor...", flush=True)
+        cells: list[Any] = []
+        with _capturing_cells(cells):
+            t0 = time.perf_counter()
+            rep = run_scenario("pipette", {})
+            wall = time.perf_counter() - t0
+        cell = cells[-1] if cells else None
+        physics, steps = _physics_seconds(cell)
+        cycles = int(rep["controller"]["cycles"])
+        sim = float(rep["sim_time_s"])
+        run: dict[str, Any] = {"real_time_factor": sim / wall, "sim_time_s": sim, "wall_time_s": wall,
+                               "assembled": rep["metrics"].get("assembled"), "cycles": cycles,
+                               "controller_cycle_us": rep["controller"]["cycle_us"]}
+        if physics is not None and cell is not None:
+            cell_wall = float(cell.wall_time)
+            run["breakdown_us_per_cycle"] = {
+                "physics_mj_step": 1e6 * physics / cycles,
+                "cell_python": 1e6 * (cell_wall - physics) / cycles,
+                "controller_executor_recorder": 1e6 * (wall - cell_wall) / cycles,
+                "total": 1e6 * wall / cycles,
+            }
+            run["physics_steps"] = steps
+            run["mj_step_us"] = 1e6 * physics / steps if steps else None
+            run["real_time_factor_bound_by_physics"] = sim / physics if physics > 0 else None
+        runs.append(run)
+    rtf = [r["real_time_factor"] for r in runs]
+    median = runs[int(np.argsort(rtf)[len(rtf) // 2])]
+    out = dict(median)
+    out["target_real_time_factor"] = 10.0
+    if n > 1:
+        out["real_time_factor_runs"] = rtf
+    return {"pipette": out}
 
 
 EXTRA_BENCHES.insert(0, bench_pipette)

@@ -31,6 +31,9 @@ class AdmittanceFilter:
         self.damping = np.zeros(m)
         self.dxdot = np.zeros(m)  # Δẋ_k
         self.dxddot = np.zeros(m)  # Δẍ_k
+        self._inactive = np.ones(m, dtype=bool)
+        self._any = False
+        self._tmp = np.zeros(m)
 
     def configure(self, i: int, mass: float | None, damping: float | None) -> None:
         """Turn component i compliant (mass, damping) or not (None). Switching
@@ -41,23 +44,40 @@ class AdmittanceFilter:
                 self.active[i] = False
                 self.dxdot[i] = 0.0
                 self.dxddot[i] = 0.0
-            return
-        if not self.active[i]:
-            self.dxdot[i] = 0.0
-        self.active[i] = True
-        self.mass[i] = mass
-        self.damping[i] = damping if damping is not None else 0.0
+        else:
+            if not self.active[i]:
+                self.dxdot[i] = 0.0
+            self.active[i] = True
+            self.mass[i] = mass
+            self.damping[i] = damping if damping is not None else 0.0
+        np.logical_not(self.active, out=self._inactive)
+        self._any = bool(self.active.any())
 
     def modified_references(self, x_gen: np.ndarray, v_gen: np.ndarray, mu: np.ndarray, ts: float,
                             x_ref: np.ndarray, v_ref: np.ndarray) -> None:
         """(13), (33d), (33e): fill x̃, ẋ̃ (inactive components: x_gen, ẋ_gen)."""
-        a = self.dxddot
-        np.divide(mu - self.damping * self.dxdot, self.mass, out=a)
-        a[~self.active] = 0.0
-        x_ref[:] = x_gen + ts * self.dxdot + 0.5 * ts * ts * a
-        v_ref[:] = v_gen + self.dxdot + ts * a
+        a, t = self.dxddot, self._tmp
+        if not self._any and not np.count_nonzero(self.dxdot):  # nothing compliant: the generator's references
+            a[:] = 0.0
+            x_ref[:] = x_gen
+            v_ref[:] = v_gen
+            return
+        np.multiply(self.damping, self.dxdot, out=t)
+        np.subtract(mu, t, out=a)
+        a /= self.mass
+        np.copyto(a, 0.0, where=self._inactive)
+        np.multiply(ts, self.dxdot, out=t)
+        np.add(x_gen, t, out=x_ref)
+        np.multiply(0.5 * ts * ts, a, out=t)
+        x_ref += t
+        np.add(v_gen, self.dxdot, out=v_ref)
+        np.multiply(ts, a, out=t)
+        v_ref += t
 
     def update(self, v_next: np.ndarray, v_gen: np.ndarray) -> None:
         """(35): re-measure Δẋ from the achieved velocity."""
+        if not self._any:
+            self.dxdot[:] = 0.0
+            return
         np.subtract(v_next, v_gen, out=self.dxdot)
-        self.dxdot[~self.active] = 0.0
+        np.copyto(self.dxdot, 0.0, where=self._inactive)

@@ -35,9 +35,9 @@ from forceskills.control.commands import (
     AxisCommand,
     Mode,
 )
-from forceskills.control.cost import tracking_cost
+from forceskills.control.cost import TrackingCost
 from forceskills.control.force_bounds import robust_acceleration_bounds
-from forceskills.control.joint_limits import braking_command, joint_acceleration_bounds
+from forceskills.control.joint_limits import JointAccelerationBounds, braking_command
 from forceskills.control.prediction import task_prediction_offsets
 from forceskills.control.qp import TwoStageQP
 from forceskills.control.trajectory import TrajectoryGenerator
@@ -162,6 +162,26 @@ class ReactiveForceController:
         self._Ju0 = np.zeros(m)
         self._v_next_task = np.zeros(m)
         self._no_rows = (np.zeros((0, n)), np.zeros(0), np.zeros(0, dtype=bool), np.zeros(0))
+        # hot-loop workspaces (the robot's limits are read here, once)
+        self._joint_bounds = JointAccelerationBounds(robot.q_min, robot.q_max, robot.v_max, robot.a_max, self.ts)
+        self._cost = TrackingCost(m, n)
+        self._H_diag = self._H.reshape(-1)[:: n + 1]  # a view of H's diagonal
+        self._any_angular = bool(self._angular.any())
+        self._finite = np.zeros(m, dtype=bool)
+        self._wa = np.zeros(m)
+        self._wb = np.zeros(m)
+        self._qbuf = np.zeros(n)
+        self._force_labels = [(f"force_max[{a}]", f"force_min[{a}]") for a in self.axis_names]
+        self._fG = np.zeros((2 * m, n))
+        self._fh = np.zeros(2 * m)
+        self._fsoft = np.zeros(2 * m, dtype=bool)
+        self._frho = np.zeros(2 * m)
+        # evaluate_tasks: (task, rows, spans every joint), and the state it last evaluated
+        self._task_blocks = [(t, rows, t.columns.size == n) for t, rows in zip(self.tasks, self._task_rows)]
+        self._eval_q = np.zeros(n)
+        self._eval_v = np.zeros(n)
+        self._eval_diff = np.zeros(n, dtype=bool)
+        self._eval_ok: bool | None = None
         self.cycles = 0
         self.failures = 0
         self.result = StepResult(q_next=np.zeros(n), v_next=np.zeros(n), u=np.zeros(n),
@@ -222,18 +242,31 @@ class ReactiveForceController:
         self.qp.reset()
 
     def evaluate_tasks(self, q: np.ndarray, v: np.ndarray) -> bool:
-        """Fill x, ẋ, J, J̇q̇ for the stacked tasks; False on an Euler singularity."""
+        """Fill x, ẋ, J, J̇q̇ for the stacked tasks; False on an Euler singularity.
+
+        The result is kept for the (q, q̇) it was computed at: a second call at
+        the same state in the same cycle (a guard that reads task positions,
+        then :meth:`step`) costs a comparison, not a kinematics pass."""
+        diff = self._eval_diff
+        if (self._eval_ok is not None and not np.count_nonzero(np.not_equal(q, self._eval_q, out=diff))
+                and not np.count_nonzero(np.not_equal(v, self._eval_v, out=diff))):
+            return self._eval_ok
         self.robot.update_kinematics(q, v)
         singular = False
-        for t, rows in zip(self.tasks, self._task_rows):
+        for t, rows, all_columns in self._task_blocks:
             st = t.evaluate(q, v, update=False)
             self.x[rows] = st.x
             self.xdot[rows] = st.xdot
             self.dJdq[rows] = st.dJdq
-            self.J[rows] = 0.0
-            self.J[rows, st.columns] = st.J
+            if all_columns:
+                self.J[rows] = st.J
+            else:  # the other columns stay zero
+                self.J[rows, st.columns] = st.J
             singular |= st.singular
-        return not singular
+        self._eval_q[:] = q
+        self._eval_v[:] = v
+        self._eval_ok = not singular
+        return self._eval_ok
 
     def step(self, q: np.ndarray, v: np.ndarray, wrench: np.ndarray | None = None,
              evasive_velocity: np.ndarray | None = None) -> StepResult:
@@ -248,11 +281,10 @@ class ReactiveForceController:
             mu[:] = 0.0
         else:
             mu[:] = wrench
-            if not np.isfinite(mu).all():  # unknown components carry no force
-                mu[~np.isfinite(mu)] = 0.0
+            if np.count_nonzero(np.isfinite(mu, out=self._finite)) < self.m:  # unknown components carry no force
+                mu[~self._finite] = 0.0
         # joint bounds (5)-(7): always available, also for the fallback
-        joint_acceleration_bounds(q, v, self.robot.q_min, self.robot.q_max, self.robot.v_max,
-                                  self.robot.a_max, ts, self._lo, self._hi)
+        self._joint_bounds.compute(q, v, self._lo, self._hi)
         if not self.evaluate_tasks(q, v):
             return self._fallback(q, v, "euler_singularity")
         self._refresh_commands()
@@ -267,9 +299,8 @@ class ReactiveForceController:
         tgt = self._tgt
         tgt[:] = self._target
         ang = self._angular_p
-        if ang.any():  # unwrap angular position targets to the nearest turn
-            d = tgt[ang] - self.x[ang]
-            tgt[ang] = self.x[ang] + np.arctan2(np.sin(d), np.cos(d))
+        if np.count_nonzero(ang):  # unwrap angular position targets to the nearest turn
+            self._wrap_to(tgt, ang)
         gen = self.generator
         if not gen.step(self.x, self._seed_v, self._seed_a, self._velocity_mode, tgt,
                         self._vlim, self._alim, self._jlim):
@@ -279,15 +310,15 @@ class ReactiveForceController:
         # 6a. tracking cost (8)
         task_prediction_offsets(self.x, self.xdot, self.dJdq, ts, self._a_p, self._a_v)
         np.subtract(self._a_p, self._x_ref, out=self._c_p)
-        if self._angular.any():
-            cp = self._c_p[self._angular]
-            self._c_p[self._angular] = np.arctan2(np.sin(cp), np.cos(cp))
+        if self._any_angular:
+            self._wrap(self._c_p, self._angular)
         np.subtract(self._a_v, self._v_ref, out=self._c_v)
-        tracking_cost(self.J, self._c_p, self._c_v, self._qp_w, self._qv_w, self._qpv_w, self._gp_w,
-                      self._gv_w, ts, self._H, self._f)
+        self._cost.fill(self.J, self._c_p, self._c_v, self._qp_w, self._qv_w, self._qpv_w, self._gp_w,
+                        self._gv_w, ts, self._H, self._f)
         H = self._H
-        reg = self.regularization * max(1.0, float(np.max(np.diag(H))))
-        H.flat[:: self.n + 1] += reg
+        diag = self._H_diag
+        reg = self.regularization * max(1.0, float(diag.max()))
+        diag += reg
         # 5. force rows (37)-(38)
         G, h, soft, rho, labels = self._force_rows(mu)
         key = hash(tuple(labels)) & 0xFFFF
@@ -324,9 +355,32 @@ class ReactiveForceController:
         return self._finish(q, v, u, gen)
 
     # ----------------------------------------------------------------- helpers
+    def _wrap(self, a: np.ndarray, where: np.ndarray) -> None:
+        """a ← atan2(sin a, cos a) where ``where`` (angles to (−π, π])."""
+        s, c = self._wa, self._wb
+        np.sin(a, out=s)
+        np.cos(a, out=c)
+        np.arctan2(s, c, out=s)
+        np.copyto(a, s, where=where)
+
+    def _wrap_to(self, tgt: np.ndarray, where: np.ndarray) -> None:
+        """tgt ← x + wrap(tgt − x) where ``where`` (the target nearest the position)."""
+        s, c = self._wa, self._wb
+        np.subtract(tgt, self.x, out=c)
+        np.sin(c, out=s)
+        np.cos(c, out=c)
+        np.arctan2(s, c, out=s)
+        s += self.x
+        np.copyto(tgt, s, where=where)
+
     def _force_rows(self, mu: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[str]]:
-        rows_G, rows_h, soft, rho, labels = [], [], [], [], []
+        """The force-bound rows G u ≤ h (views of preallocated buffers, valid until the next cycle)."""
+        labels: list[str] = []
         self.contact_force[:] = np.nan
+        if not self._force_axes:
+            return (*self._no_rows, labels)
+        G, h, soft, rho = self._fG, self._fh, self._fsoft, self._frho
+        r = 0
         for i in self._force_axes:
             fb = self.commands[i].force_bound
             assert fb is not None
@@ -340,22 +394,21 @@ class ReactiveForceController:
             xi_dot = s * self.xdot[i]
             a_lo, a_hi = robust_acceleration_bounds(F, xi_dot, self.ts, fb, bool(self._fmin_active[i]))
             Ji = self.J[i]
+            is_soft, weight = fb.soft is not None, fb.soft or 0.0
             # upper bound: s (J̇q̇ + J u) ≤ a_hi      (33g), (37)
-            rows_G.append(s * Ji)
-            rows_h.append(a_hi - s * self.dJdq[i])
-            soft.append(fb.soft is not None)
-            rho.append(fb.soft or 0.0)
-            labels.append(f"force_max[{self.axis_names[i]}]")
+            np.multiply(s, Ji, out=G[r])
+            h[r] = a_hi - s * self.dJdq[i]
+            soft[r], rho[r] = is_soft, weight
+            labels.append(self._force_labels[i][0])
+            r += 1
             if math.isfinite(a_lo):
                 # lower bound: −s (J̇q̇ + J u) ≤ −a_lo   (33h), (37)
-                rows_G.append(-s * Ji)
-                rows_h.append(-a_lo + s * self.dJdq[i])
-                soft.append(fb.soft is not None)
-                rho.append(fb.soft or 0.0)
-                labels.append(f"force_min[{self.axis_names[i]}]")
-        if not rows_G:
-            return (*self._no_rows, labels)
-        return (np.array(rows_G), np.array(rows_h), np.array(soft, dtype=bool), np.array(rho), labels)
+                np.multiply(-s, Ji, out=G[r])
+                h[r] = -a_lo + s * self.dJdq[i]
+                soft[r], rho[r] = is_soft, weight
+                labels.append(self._force_labels[i][1])
+                r += 1
+        return G[:r], h[:r], soft[:r], rho[:r], labels
 
     def _diagnose(self, G: np.ndarray, h: np.ndarray, soft: np.ndarray, labels: list[str]) -> str:
         """Name the constraint group that makes stage 1 infeasible (failure path only)."""
@@ -395,10 +448,16 @@ class ReactiveForceController:
         res = self.result
         # the solver meets bounds to its primal tolerance (1e-6); the joint
         # bounds are hard, so project onto them exactly
-        np.clip(u, self._lo, self._hi, out=res.u)
+        np.maximum(u, self._lo, out=res.u)
+        np.minimum(res.u, self._hi, out=res.u)
         u = res.u
-        res.q_next[:] = q + ts * v + 0.5 * ts * ts * u  # (34)
-        res.v_next[:] = v + ts * u
+        b = self._qbuf
+        np.multiply(ts, v, out=b)  # (34): q + Ts q̇ + ½Ts² u, q̇ + Ts u
+        np.add(q, b, out=res.q_next)
+        np.multiply(0.5 * ts * ts, u, out=b)
+        res.q_next += b
+        np.multiply(ts, u, out=b)
+        np.add(v, b, out=res.v_next)
         # achieved task acceleration and next velocity (33c)
         np.matmul(self.J, u, out=self._a_task)
         self._a_task += self.dJdq

@@ -17,15 +17,51 @@ from __future__ import annotations
 import numpy as np
 
 
+class TrackingCost:
+    """H and f of :func:`tracking_cost` for ``m`` task components and ``n``
+    joints, on a preallocated workspace (the hot loop allocates nothing)."""
+
+    def __init__(self, m: int, n: int) -> None:
+        self._w = np.zeros(m)
+        self._r = np.zeros(m)
+        self._t = np.zeros(m)
+        self._t2 = np.zeros(m)
+        self._WJ = np.zeros((m, n))
+
+    def fill(self, J: np.ndarray, c_p: np.ndarray, c_v: np.ndarray, qp: np.ndarray, qv: np.ndarray,
+             qpv: np.ndarray, gp: np.ndarray, gv: np.ndarray, ts: float,
+             H_out: np.ndarray, f_out: np.ndarray) -> None:
+        """Fill H (n x n) and f (n) of the stage-1 cost, scaled by 1/Ts²."""
+        w, r, t = self._w, self._r, self._t
+        # w = ¼Ts² q_p + q_v + Ts q_pv
+        np.multiply(0.25 * ts * ts, qp, out=w)
+        w += qv
+        np.multiply(ts, qpv, out=t)
+        w += t
+        # r = ½(q_p c_p + q_pv c_v + g_p) + (q_v c_v + q_pv c_p + g_v)/Ts
+        np.multiply(qp, c_p, out=r)
+        np.multiply(qpv, c_v, out=t)
+        r += t
+        r += gp
+        r *= 0.5
+        np.multiply(qv, c_v, out=t)
+        np.multiply(qpv, c_p, out=self._t2)
+        t += self._t2
+        t += gv
+        t /= ts
+        r += t
+        WJ = self._WJ
+        np.multiply(J, w[:, None], out=WJ)
+        np.matmul(J.T, WJ, out=H_out)
+        np.matmul(J.T, r, out=f_out)
+
+
 def tracking_cost(J: np.ndarray, c_p: np.ndarray, c_v: np.ndarray, qp: np.ndarray, qv: np.ndarray,
                   qpv: np.ndarray, gp: np.ndarray, gv: np.ndarray, ts: float,
                   H_out: np.ndarray, f_out: np.ndarray) -> None:
-    """Fill H (n x n) and f (n) of the stage-1 cost, scaled by 1/Ts²."""
-    w = 0.25 * ts * ts * qp + qv + ts * qpv
-    r = 0.5 * (qp * c_p + qpv * c_v + gp) + (qv * c_v + qpv * c_p + gv) / ts
-    WJ = J * w[:, None]
-    np.matmul(J.T, WJ, out=H_out)
-    np.matmul(J.T, r, out=f_out)
+    """Fill H (n x n) and f (n) of the stage-1 cost, scaled by 1/Ts²
+    (the controller keeps a :class:`TrackingCost` workspace)."""
+    TrackingCost(*J.shape).fill(J, c_p, c_v, qp, qv, qpv, gp, gv, ts, H_out, f_out)
 
 
 def tracking_cost_value(e: np.ndarray, edot: np.ndarray, qp: np.ndarray, qv: np.ndarray, qpv: np.ndarray,

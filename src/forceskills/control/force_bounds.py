@@ -117,8 +117,8 @@ def robust_acceleration_bounds(F: float, xi_dot: float, ts: float, bound: ForceB
     away = K * min(xi_dot, 0.0) ** 2 / (2.0 * bound.gamma)
     over_hi = np.maximum(0.0, Fv + toward - bound.f_max)
     w_hi = max_next_rate(bound.f_max - base + over_hi, cap, ts)
-    a_hi = max(float(np.min((w_hi - v2 - K * xi_dot) / (K * ts))), -bound.gamma)
-    if np.any(over_hi > 0.0):
+    a_hi = max(float(((w_hi - v2 - K * xi_dot) / (K * ts)).min()), -bound.gamma)
+    if np.count_nonzero(over_hi > 0.0):
         # a vertex outside (on or beyond the boundary): the paper's rule (32),
         # (37), retreat at γx, so a state that entered from outside (a skill
         # switching at the bound) is brought back in
@@ -128,8 +128,8 @@ def robust_acceleration_bounds(F: float, xi_dot: float, ts: float, bound: ForceB
         return -math.inf, a_hi
     over_lo = np.maximum(0.0, bound.f_min - Fv + away)
     w_lo = -max_next_rate(base - bound.f_min + over_lo, cap, ts)
-    a_lo = min(float(np.max((w_lo - v2 - K * xi_dot) / (K * ts))), bound.gamma)
-    if np.any(over_lo > 0.0):
+    a_lo = min(float(((w_lo - v2 - K * xi_dot) / (K * ts)).max()), bound.gamma)
+    if np.count_nonzero(over_lo > 0.0):
         a_lo = max(a_lo, bound.gamma)
     a_lo += ROW_MARGIN
     if a_lo > a_hi:

@@ -33,6 +33,64 @@ def max_next_rate(dist: np.ndarray, brake: np.ndarray, ts: float) -> np.ndarray:
     return np.where(dist >= 0.0, root, 2.0 * dist / ts)
 
 
+class JointAccelerationBounds:
+    """The bounds of :func:`joint_acceleration_bounds` for fixed limits, with
+    a preallocated workspace: the upper and the lower side are computed in
+    one pass over a 2n-vector (the hot loop allocates nothing)."""
+
+    def __init__(self, q_min: np.ndarray, q_max: np.ndarray, v_max: np.ndarray, a_max: np.ndarray,
+                 ts: float) -> None:
+        n = int(np.asarray(q_min).shape[0])
+        self.n = n
+        self.ts = float(ts)
+        self.q_min = np.array(q_min, dtype=float)
+        self.q_max = np.array(q_max, dtype=float)
+        self._a2 = np.concatenate([a_max, a_max]).astype(float)  # braking capacity, both sides
+        self._na2 = -self._a2
+        self._v2 = np.concatenate([v_max, v_max]).astype(float)
+        self._c = 0.25 * self.ts * self.ts
+        self._dist = np.zeros(2 * n)
+        self._w = np.zeros(2 * n)
+        self._r = np.zeros(2 * n)
+        self._pos = np.zeros(2 * n, dtype=bool)
+        self._hv = np.zeros(n)
+
+    def compute(self, q: np.ndarray, v: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n, ts = self.n, self.ts
+        dist, w, r, hv = self._dist, self._w, self._r, self._hv
+        up, dn = dist[:n], dist[n:]
+        # distances to the limits after half a step at the current rate
+        np.multiply(0.5 * ts, v, out=hv)
+        np.subtract(self.q_max, q, out=up)
+        up -= hv
+        np.subtract(q, self.q_min, out=dn)
+        dn += hv
+        # position (relative degree 2): the largest next rate toward each limit (max_next_rate)
+        np.maximum(dist, 0.0, out=w)
+        np.multiply(2.0, w, out=w)
+        w /= self._a2
+        w += self._c
+        np.sqrt(w, out=w)
+        w -= 0.5 * ts
+        w *= self._a2
+        np.greater_equal(dist, 0.0, out=self._pos)
+        np.multiply(2.0, dist, out=r)
+        r /= ts
+        np.copyto(r, w, where=self._pos)
+        # velocity (relative degree 1), then the acceleration this takes from v
+        np.minimum(r, self._v2, out=r)
+        r[n:] *= -1.0  # the next rate toward q_min, signed
+        r[:n] -= v
+        r[n:] -= v
+        r /= ts
+        # acceleration (relative degree 0), and recovery from outside the set
+        np.maximum(r, self._na2, out=r)
+        np.minimum(r, self._a2, out=r)
+        np.minimum(r[n:], r[:n], out=lo)
+        np.maximum(r[n:], r[:n], out=hi)
+        return lo, hi
+
+
 def joint_acceleration_bounds(
     q: np.ndarray,
     v: np.ndarray,
@@ -46,25 +104,14 @@ def joint_acceleration_bounds(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Bounds lo ≤ u ≤ hi on the joint acceleration such that the next state
     of (2) satisfies the position, velocity and acceleration limits and can
-    still stop before the position limits. Always lo ≤ hi."""
-    # position (relative degree 2): next velocity w = v + Ts u
-    w_hi = max_next_rate(q_max - q - 0.5 * ts * v, a_max, ts)
-    w_lo = -max_next_rate(q - q_min + 0.5 * ts * v, a_max, ts)
-    # velocity (relative degree 1)
-    w_hi = np.minimum(w_hi, v_max)
-    w_lo = np.maximum(w_lo, -v_max)
-    up = (w_hi - v) / ts
-    dn = (w_lo - v) / ts
-    # acceleration (relative degree 0), and recovery from outside the set
-    up = np.clip(up, -a_max, a_max)
-    dn = np.clip(dn, -a_max, a_max)
+    still stop before the position limits. Always lo ≤ hi.
+
+    (The controller keeps a :class:`JointAccelerationBounds` workspace.)"""
     if lo is None:
-        lo = np.empty_like(q)
+        lo = np.empty_like(q, dtype=float)
     if hi is None:
-        hi = np.empty_like(q)
-    np.minimum(dn, up, out=lo)
-    np.maximum(dn, up, out=hi)
-    return lo, hi
+        hi = np.empty_like(q, dtype=float)
+    return JointAccelerationBounds(q_min, q_max, v_max, a_max, ts).compute(q, v, lo, hi)
 
 
 def braking_command(v: np.ndarray, lo: np.ndarray, hi: np.ndarray, ts: float) -> np.ndarray:

@@ -31,8 +31,13 @@ def integrate(q: np.ndarray, v: np.ndarray, u: np.ndarray, ts: float,
 def task_prediction_offsets(x: np.ndarray, xdot: np.ndarray, dJdq: np.ndarray, ts: float,
                             a_p: np.ndarray, a_v: np.ndarray) -> None:
     """Fill a_p, a_v of (4): the next task state at u = 0 (xdot = J q̇ + drift)."""
-    a_p[:] = x + ts * xdot + 0.5 * ts * ts * dJdq
-    a_v[:] = xdot + ts * dJdq
+    # (a_v is the scratch of a_p's second term; same operation order, no temporaries)
+    np.multiply(ts, xdot, out=a_p)
+    np.add(x, a_p, out=a_p)
+    np.multiply(0.5 * ts * ts, dJdq, out=a_v)
+    a_p += a_v
+    np.multiply(ts, dJdq, out=a_v)
+    np.add(xdot, a_v, out=a_v)
 
 
 def predict_task(x: np.ndarray, xdot: np.ndarray, J: np.ndarray, dJdq: np.ndarray, u: np.ndarray,

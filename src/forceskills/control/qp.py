@@ -103,7 +103,7 @@ class TwoStageQP:
             bl[:n] = lo
             sense = self._sense(n + r)
             z, flag, it = self._ws1.solve(H, f, G, bu, bl, sense, key)
-            ok = flag in EXIT_OK and bool(np.all(np.isfinite(z)))
+            ok = flag in EXIT_OK and bool(np.isfinite(z).all())
             if not ok:
                 self._ws1.reset()
             return z, _EMPTY, QPResult(ok, flag, it)
@@ -143,7 +143,7 @@ class TwoStageQP:
         bl[:n], bl[n:n + m] = lo, Ju0
         sense = self._sense(n + m + r, m)  # J u = J u⁰ as equality rows
         u, flag, it = self._ws2.solve(Qu, gu, A, bu, bl, sense, key)
-        ok = flag in EXIT_OK and bool(np.all(np.isfinite(u)))
+        ok = flag in EXIT_OK and bool(np.isfinite(u).all())
         if not ok:
             self._ws2.reset()
         return u, QPResult(ok, flag, it)

@@ -32,9 +32,14 @@ class TrajectoryGenerator:
         self._inp.per_dof_control_interface = list(self._interfaces)
         self._inp.per_dof_synchronization = [Synchronization.Time] * m
         self._vmode = np.zeros(m, dtype=bool)
+        self._pmode = np.ones(m, dtype=bool)
+        self._differs = np.zeros(m, dtype=bool)
         self._zeros = np.zeros(m)
+        self._inp.target_acceleration = self._zeros.tolist()
         self._tp = np.zeros(m)
         self._tv = np.zeros(m)
+        self._ac = np.zeros(m)
+        self._nlim = np.zeros(m)
         self.x_next = np.zeros(m)
         self.v_next = np.zeros(m)
         self.a_next = np.zeros(m)
@@ -58,8 +63,9 @@ class TrajectoryGenerator:
         seed, decelerating at a_max) when Ruckig rejects the input.
         """
         inp = self._inp
-        if not np.array_equal(velocity_mode, self._vmode):
+        if np.count_nonzero(np.not_equal(velocity_mode, self._vmode, out=self._differs)):
             self._vmode[:] = velocity_mode
+            np.logical_not(self._vmode, out=self._pmode)
             self._interfaces = [ControlInterface.Velocity if vm else ControlInterface.Position
                                 for vm in velocity_mode]
             inp.per_dof_control_interface = list(self._interfaces)
@@ -67,22 +73,29 @@ class TrajectoryGenerator:
             # they start at rest); velocity targets each on their own
             inp.per_dof_synchronization = [Synchronization.No if vm else Synchronization.Time
                                            for vm in velocity_mode]
+        # (Ruckig's inputs are set from lists: from a list the binding copies
+        # the doubles, from an array it converts element by element)
+        inp.current_position = x.tolist()
+        inp.current_velocity = v.tolist()
         # Ruckig wants current velocities/accelerations that respect the limits
         # only for position targets; it brakes on its own otherwise.
-        inp.current_position = x
-        inp.current_velocity = v
-        inp.current_acceleration = np.clip(a, -a_max, a_max)
+        ac, nlim = self._ac, self._nlim
+        np.negative(a_max, out=nlim)
+        np.maximum(a, nlim, out=ac)
+        np.minimum(ac, a_max, out=ac)
+        inp.current_acceleration = ac.tolist()
         tp, tv = self._tp, self._tv
         np.copyto(tp, target)
-        tp[velocity_mode] = 0.0
-        np.clip(target, -v_max, v_max, out=tv)
-        tv[~velocity_mode] = 0.0
-        inp.target_position = tp
-        inp.target_velocity = tv
-        inp.target_acceleration = self._zeros
-        inp.max_velocity = v_max
-        inp.max_acceleration = a_max
-        inp.max_jerk = j_max
+        np.copyto(tp, 0.0, where=velocity_mode)
+        np.negative(v_max, out=nlim)
+        np.maximum(target, nlim, out=tv)
+        np.minimum(tv, v_max, out=tv)
+        np.copyto(tv, 0.0, where=self._pmode)
+        inp.target_position = tp.tolist()
+        inp.target_velocity = tv.tolist()
+        inp.max_velocity = v_max.tolist()
+        inp.max_acceleration = a_max.tolist()
+        inp.max_jerk = j_max.tolist()
         try:
             res = self._otg.update(inp, self._out)
         except Exception:  # ruckig raises RuckigError on some invalid inputs

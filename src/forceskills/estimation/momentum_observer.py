@@ -134,6 +134,7 @@ class MomentumObserver:
         self._tf = np.zeros(n)
         self._tmp = np.zeros(n)
         self._lam = np.ones(n)
+        self._one_minus_lam = np.zeros(n)
         self._lam_dt = math.nan
         self.initialized = False
         self.time = 0.0
@@ -165,6 +166,7 @@ class MomentumObserver:
                 np.exp(-self.gain * dt, out=self._lam)
             else:
                 np.subtract(1.0, self.gain * dt, out=self._lam)
+            np.subtract(1.0, self._lam, out=self._one_minus_lam)
             self._lam_dt = dt
 
     def update(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, dt: float) -> np.ndarray:
@@ -193,8 +195,7 @@ class MomentumObserver:
         self._set_lambda(dt)
         # r ← λ r + (1 − λ) τ̂_ext
         th -= self.r
-        np.subtract(1.0, self._lam, out=self._tmp)
-        th *= self._tmp
+        th *= self._one_minus_lam
         self.r += th
         self.time += dt
         return self.r

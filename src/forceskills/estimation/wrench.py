@@ -51,7 +51,7 @@ class WrenchEstimator:
         if not damping >= 0:
             raise ConfigError(f"pseudo-inverse damping must be >= 0, got {damping}")
         seen: set[int] = set()
-        self._blocks = []
+        self._blocks: list[_Block] = []
         for b in blocks:
             rows = np.array(b.rows, dtype=int)
             cols = np.array(b.columns, dtype=int)
@@ -69,13 +69,25 @@ class WrenchEstimator:
             # contiguous index sets become slices (views instead of fancy-index copies)
             rsel = slice(int(rows[0]), int(rows[-1]) + 1) if np.all(np.diff(rows) == 1) else rows
             csel = slice(int(cols[0]), int(cols[-1]) + 1) if np.all(np.diff(cols) == 1) else cols
-            self._blocks.append((rsel, csel, k, np.zeros((k, cols.size)), np.zeros((k, k)), np.zeros(k)))
+            self._blocks.append(_Block(rsel, csel, k, cols.size))
         self.m, self.n = m, n
         self.damping = float(damping)
         self.mu = np.full(m, np.nan)
         self._res = np.zeros(n)
-        self._eye = {k: np.eye(k) for k in {b[2] for b in self._blocks}}
         self._share = np.zeros(n)
+        # blocks of one shape are factorized together (stacked A, A Aᵀ, P)
+        self._groups: list[_Group] = []
+        for shape in dict.fromkeys((b.k, b.c) for b in self._blocks):
+            members = [b for b in self._blocks if (b.k, b.c) == shape]
+            g = _Group(members, np.zeros((len(members),) + shape), np.zeros((len(members), shape[0], shape[0])),
+                       np.zeros((len(members),) + shape), np.eye(shape[0]))
+            for i, b in enumerate(members):
+                b.P = g.P[i]
+            self._groups.append(g)
+        # the J the pseudo-inverses were formed for (several estimates per J: the
+        # observer's wrench and the true one are taken at the same q)
+        self._J = np.full((m, n), np.nan)
+        self._differs = np.zeros((m, n), dtype=bool)
 
     @classmethod
     def single(cls, m: int, n: int, columns: Sequence[int] | None = None, damping: float = 0.0) -> "WrenchEstimator":
@@ -83,23 +95,50 @@ class WrenchEstimator:
         cols = tuple(range(n)) if columns is None else tuple(int(c) for c in columns)
         return cls(m, n, [WrenchBlock(tuple(range(m)), cols)], damping)
 
+    def _factor(self, J: np.ndarray) -> None:
+        """P_b = (A_b A_bᵀ + λ² I)⁻¹ A_b per block, so that µ_b = P_b r_b."""
+        lam2 = self.damping ** 2
+        for g in self._groups:
+            for i, b in enumerate(g.blocks):
+                g.A[i] = J[b.rows][:, b.cols]
+            np.matmul(g.A, g.A.transpose(0, 2, 1), out=g.AAt)
+            if lam2 > 0:
+                g.AAt += lam2 * g.eye
+            g.P[...] = np.linalg.solve(g.AAt, g.A)
+        self._J[:, :] = J
+
     def estimate(self, J: np.ndarray, r: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """µ for the stacked task Jacobian J (m × n) and joint residual r (n,)."""
+        if np.count_nonzero(np.not_equal(J, self._J, out=self._differs)):
+            self._factor(J)
         mu = self.mu if out is None else out
         mu[:] = np.nan
         res = self._res
         res[:] = r
-        lam2 = self.damping ** 2
-        for rows, cols, k, A, AAt, rhs in self._blocks:
-            Jr = J[rows]
-            A[:, :] = Jr[:, cols]
-            np.matmul(A, A.T, out=AAt)
-            if lam2 > 0:
-                AAt += lam2 * self._eye[k]
-            np.matmul(A, res[cols], out=rhs)
-            mub = np.linalg.solve(AAt, rhs)
-            mu[rows] = mub
+        for b in self._blocks:
+            np.matmul(b.P, res[b.cols], out=b.mu)
+            mu[b.rows] = b.mu
             # remove this block's share from every joint's residual
-            np.matmul(Jr.T, mub, out=self._share)
+            np.matmul(J[b.rows].T, b.mu, out=self._share)
             res -= self._share
         return mu
+
+
+class _Block:
+    """One block: its index sets (k rows, c columns), P = (A Aᵀ)⁻¹ A (a view of its group's), µ."""
+
+    def __init__(self, rows: slice | np.ndarray, cols: slice | np.ndarray, k: int, c: int) -> None:
+        self.rows, self.cols, self.k, self.c = rows, cols, k, c
+        self.P = np.zeros((k, c))
+        self.mu = np.zeros(k)
+
+
+@dataclass
+class _Group:
+    """Blocks of one shape, factorized together: stacked A = J[rows, cols], A Aᵀ, P."""
+
+    blocks: list[_Block]
+    A: np.ndarray
+    AAt: np.ndarray
+    P: np.ndarray
+    eye: np.ndarray

@@ -121,11 +121,11 @@ class RobotModel:
         for every frame at once; the per-frame queries below then read from
         the workspace. Called by the task variables once per cycle."""
         if v is None:
-            pin.forwardKinematics(self.model, self.data, q)
+            pin.computeJointJacobians(self.model, self.data, q)  # its own forward kinematics pass
         else:
             pin.forwardKinematics(self.model, self.data, q, v, self._zero)
+            pin.computeJointJacobians(self.model, self.data)  # from the placements just computed
         pin.updateFramePlacements(self.model, self.data)
-        pin.computeJointJacobians(self.model, self.data, q)
 
     def frame_pose(self, q: np.ndarray, frame: str) -> np.ndarray:
         """Homogeneous 4x4 pose of ``frame`` in the base frame, x = f(q) (3)."""
@@ -157,6 +157,21 @@ class RobotModel:
         jac_out[:, :] = pin.getFrameJacobian(self.model, self.data, fid, _LWA).reshape(6, self.nq)
         twist_out[:] = pin.getFrameVelocity(self.model, self.data, fid, _LWA).vector
         acc_out[:] = pin.getFrameClassicalAcceleration(self.model, self.data, fid, _LWA).vector
+
+    def frame_data(self, fid: int, motion: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                                  np.ndarray | None, np.ndarray | None]:
+        """(R, p, J, twist, J̇q̇) of frame ``fid`` from the workspace filled by
+        :meth:`update_kinematics` (fresh arrays from Pinocchio, nothing copied;
+        ``motion=False``: J only, twist and J̇q̇ are None)."""
+        m, d = self.model, self.data
+        M = d.oMf[fid]
+        J = pin.getFrameJacobian(m, d, fid, _LWA)
+        if self.nq == 1:
+            J = J.reshape(6, 1)
+        if not motion:
+            return M.rotation, M.translation, J, None, None
+        return (M.rotation, M.translation, J, pin.getFrameVelocity(m, d, fid, _LWA).vector,
+                pin.getFrameClassicalAcceleration(m, d, fid, _LWA).vector)
 
     # ----------------------------------------------------------------- dynamics
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:

@@ -213,7 +213,6 @@ class MujocoCell:
                              3 * s**2 - 2 * s], axis=1)
         self._Q = np.zeros((4, self.n))
         self._qr = np.zeros((self.substeps, self.n))
-        self._vr = np.zeros((self.substeps, self.n))
         self._vr_raw = np.zeros((self.substeps, self.n))
         self._fl = scene.servo.per_joint("frictionloss")
         self._damp = scene.servo.per_joint("damping")
@@ -222,16 +221,27 @@ class MujocoCell:
         # ---- measurement
         self._tau_sum = np.zeros(self.n)
         self._tau_meas = np.zeros(self.n)
-        self._tau_step = np.zeros(self.n)
-        self._vbuf = np.zeros(self.n)
         self._tmp = np.zeros(self.n)
         self._ebuf = np.zeros(self.n)
+        # per physics step of a period: applied torques, joint velocities (row 0:
+        # at the period's start), |τ| and which joints hit their torque limit
+        self._ts = np.zeros((self.substeps, self.n))
+        self._vs = np.zeros((self.substeps + 1, self.n))
+        self._ts_abs = np.zeros((self.substeps, self.n))
+        self._ts_sat = np.zeros((self.substeps, self.n), dtype=bool)
+        self._nilim = -self._ilim
+        # views of the plant's buffers (fixed for the life of the MjData)
+        self._ctrl_servo = d.ctrl[self._servo]
+        self._ctrl_ff = d.ctrl[self._ff]
+        self._qfrc_constraint = d.qfrc_constraint
+        self._rbuf = np.zeros(self.n)
         self._base = np.zeros((self.substeps, self.n))
         self._fric = np.zeros((self.substeps, self.n))
         self._tff = np.zeros(self.n)
+        self._tff2 = np.zeros(self.n)
         self._sat_corr = np.zeros(self.n)
-        self._v_start = np.zeros(self.n)
         self._kidt = self.ki * float(m.opt.timestep)
+        self._dt = float(m.opt.timestep)
         self._aff = np.zeros(self.n)
         self._a_nv = np.zeros(m.nv)
         self._Ma_nv = np.zeros(m.nv)
@@ -248,16 +258,35 @@ class MujocoCell:
                                            v_eps=0.002)
         self.observer = MomentumObserver(robot, gain=observer_gain, friction=friction_model or None,
                                          armature=scene.servo.per_joint("armature"))
+        # one private task stack for the observer's wrench (at the measured q) and
+        # the true wrench (at the true q): it keeps J for the q it last saw, so
+        # without position noise the two share one kinematics pass
         self._stack = TaskJacobianStack(controller)
-        self._truth_stack = TaskJacobianStack(controller)
+        self._pose_data = robot.model.createData()  # named poses: the controller's view, its own workspace
         blocks = self._wrench_blocks(controller)
         self.estimator = WrenchEstimator(controller.m, self.n, blocks, damping=wrench_damping)
-        self._true_estimator = WrenchEstimator(controller.m, self.n, blocks)
+        # the true wrench goes through the undamped (Jᵀ)†: the same estimator when
+        # the observer's is undamped too (one factorization per J for both)
+        self._true_estimator = (self.estimator if wrench_damping == 0.0
+                                else WrenchEstimator(controller.m, self.n, blocks))
         self._mu = np.zeros(controller.m)
-        self._tau_ext_sum = np.zeros(self.n)
         self._tau_ext = np.zeros(self.n)
         self._mu_true = np.full(controller.m, np.nan)
+        self._mu_true_stale = True  # _mu_true is not yet computed for the current state
+        self._q_true = np.zeros(self.n)
+        # the truth's sums over a period's physics steps (all dofs): constraint
+        # forces, the joints' own friction-loss and limit forces, test forces
+        self._qc_sum = np.zeros(m.nv)
+        self._internal_sum = np.zeros(m.nv)
+        self._qx_sum = np.zeros(m.nv)
         self._internal = np.zeros(m.nv)
+        self._tendon_friction = bool(m.ntendon) and bool(np.any(m.tendon_frictionloss > 0))
+        # when exactly the arm joints have friction loss (in dof order), the friction
+        # rows of an awake arm are the arm joints' in the order of the controller
+        self._arm_friction_rows = (not self._tendon_friction and bool(np.all(np.diff(self._dadr) > 0))
+                                   and set(np.flatnonzero(m.dof_frictionloss > 0)) == set(self._dadr.tolist()))
+        self._fr_arm_sum = np.zeros(self.n)
+        self._qa = np.zeros(self.n)
         self.wall_time = 0.0
         # ---- rendering
         self._renderer: mujoco.Renderer | None = None
@@ -419,8 +448,8 @@ class MujocoCell:
         # servo measures now (its own encoders) to (q_{k+1}, q̇_{k+1}); when the
         # controller integrated (34) from the same state this is exactly its
         # double-integrator path, and a_ff its constant acceleration u
-        np.take(d.qpos, self._qadr, out=Q[0])
-        np.take(d.qvel, self._dadr, out=Q[1])
+        d.qpos.take(self._qadr, out=Q[0])
+        d.qvel.take(self._dadr, out=Q[1])
         Q[2] = q_next
         Q[3] = v_next
         if self.feedback == "command":
@@ -431,7 +460,6 @@ class MujocoCell:
                 self._v_cmd[:] = v_next
         np.matmul(self._hp, Q, out=self._qr)
         np.matmul(self._hv, Q, out=self._vr_raw)
-        np.multiply(self._vr_raw, self.kd, out=self._vr)
         a_ff = self._aff
         np.subtract(v_next, Q[1], out=a_ff)
         a_ff /= self.ts
@@ -441,15 +469,18 @@ class MujocoCell:
         # the model terms from the plant's own model (g(q) goes through
         # actuatorgravcomp), evaluated once per period (4 ms; they change little)
         base = self._base
-        np.copyto(base, self._vr)  # Kd q̇_ref, (N, n)
+        np.multiply(self._vr_raw, self.kd, out=base)  # Kd q̇_ref, (N, n)
         if self.feedforward:
             anv, mav = self._a_nv, self._Ma_nv
             anv[dadr] = a_ff
             mujoco.mj_mulM(m, d, mav, anv)
             tff = self._tff
             d.qfrc_bias.take(dadr, out=tff)
-            tff -= d.qfrc_gravcomp.take(dadr)
-            tff += mav.take(dadr)
+            t2 = self._tff2
+            d.qfrc_gravcomp.take(dadr, out=t2)
+            tff -= t2
+            mav.take(dadr, out=t2)
+            tff += t2
             base += tff
             fr = self._fric
             np.divide(self._vr_raw, 0.01, out=fr)
@@ -458,59 +489,72 @@ class MujocoCell:
             base += fr
             np.multiply(self._vr_raw, self._damp, out=fr)
             base += fr
-        self._tau_sum[:] = 0.0
-        self._tau_ext_sum[:] = 0.0
-        self._sat_corr[:] = 0.0
         grippers = [g for g in self.grippers.values() if g.phase != "idle"]
-        dt = float(m.opt.timestep)
-        ctrl, qvel, qfrc, qpos = d.ctrl, d.qvel, d.qfrc_actuator, d.qpos
-        s_servo, s_ff = self._servo, self._ff
-        qadr, kidt, integ, ilim, e = self._qadr, self._kidt, self._integral, self._ilim, self._ebuf
-        ts_, tmp = self._tau_step, self._tmp
-        v_start = self._v_start
-        qvel.take(dadr, out=v_start)
+        dt = self._dt
+        qvel, qfrc, qpos = d.qvel, d.qfrc_actuator, d.qpos
+        ctrl_servo, ctrl_ff = self._ctrl_servo, self._ctrl_ff
+        qadr, kidt, integ, ilim, nilim, e = self._qadr, self._kidt, self._integral, self._ilim, self._nilim, self._ebuf
+        TS, VS, qr_all = self._ts, self._vs, self._qr
+        VS[0] = Q[1]  # q̇ at the period's start
         track = self.track_truth
+        if track:
+            self._qc_sum[:] = 0.0
+            self._internal_sum[:] = 0.0
+            self._fr_arm_sum[:] = 0.0
+            xf_any = bool(np.count_nonzero(d.xfrc_applied))
+            if xf_any:
+                self._qx_sum[:] = 0.0
+        step = mujoco.mj_step
         for j in range(N):
-            qr = self._qr[j]
+            qr = qr_all[j]
             # integral action, clamped (anti-windup)
             qpos.take(qadr, out=e)
             np.subtract(qr, e, out=e)
             e *= kidt
             integ += e
-            np.clip(integ, -ilim, ilim, out=integ)
-            ctrl[s_servo] = qr
-            np.add(base[j], integ, out=e)
-            ctrl[s_ff] = e
+            np.maximum(integ, nilim, out=integ)
+            np.minimum(integ, ilim, out=integ)
+            ctrl_servo[:] = qr
+            np.add(base[j], integ, out=ctrl_ff)
             for g in grippers:
                 self._update_gripper(g, dt)
-            qvel.take(dadr, out=tmp)  # q̇_n, for a saturated joint's correction below
-            mujoco.mj_step(m, d)
-            qfrc.take(dadr, out=ts_)
-            self._tau_sum += ts_
-            np.abs(ts_, out=ts_)
-            if (ts_ >= self._sat).any():  # a clamped joint: no implicit damping term
-                sat = ts_ >= self._sat
-                tmp -= qvel.take(dadr)
-                self._sat_corr -= np.where(sat, kd * tmp, 0.0)
+            step(m, d)
+            qfrc.take(dadr, out=TS[j])
+            qvel.take(dadr, out=VS[j + 1])
             if track:
-                self._accumulate_truth()
+                self._accumulate_truth(xf_any)
         # the torque applied over the period: implicitfast integrates the servo's
         # damping at the new velocity, τ_n = f(q̇_n) − Kd (q̇_{n+1} − q̇_n); summed
         # over the period the correction telescopes to −Kd (q̇_end − q̇_start)
-        qvel.take(dadr, out=tmp)
-        tmp -= v_start
-        tmp *= kd
-        self._tau_sum -= tmp
-        self._tau_sum += self._sat_corr
-        np.divide(self._tau_sum, self.substeps, out=self._tau_meas)
+        tau_sum, tmp = self._tau_sum, self._tmp
+        tau_sum[:] = TS[0]
+        for j in range(1, N):
+            tau_sum += TS[j]
+        np.abs(TS, out=self._ts_abs)
+        np.greater_equal(self._ts_abs, self._sat, out=self._ts_sat)
+        if np.count_nonzero(self._ts_sat):  # a clamped joint: no implicit damping term on that step
+            self._sat_corr[:] = 0.0
+            for j in range(N):
+                sat = self._ts_sat[j]
+                if sat.any():
+                    np.subtract(VS[j], VS[j + 1], out=tmp)
+                    self._sat_corr -= np.where(sat, kd * tmp, 0.0)
+            np.subtract(VS[N], VS[0], out=tmp)
+            tmp *= kd
+            tau_sum -= tmp
+            tau_sum += self._sat_corr
+        else:
+            np.subtract(VS[N], VS[0], out=tmp)
+            tmp *= kd
+            tau_sum -= tmp
+        np.divide(tau_sum, self.substeps, out=self._tau_meas)
         self._have_tau = True
         self._qref[:] = q_next
         self._vref[:] = v_next
         self.time += self.ts
         self.cycles += 1
-        if self.track_truth:
-            np.divide(self._tau_ext_sum, self.substeps, out=self._tau_ext)
-            self._mu_true[:] = np.nan
+        if track:
+            self._finish_truth(xf_any)
         self.wall_time += _time.perf_counter() - t0
         if self._recording is not None and self.time + 1e-12 >= self._recording["next"]:
             self._recording["next"] += 1.0 / self._recording["fps"]
@@ -523,39 +567,61 @@ class MujocoCell:
             if self.cycles % every == 0:
                 fn(self)
 
-    def _accumulate_truth(self) -> None:
-        """τ_ext on the arm joints in the step just taken: all constraint forces
-        minus the joints' own friction-loss and limit forces (MuJoCo orders the
-        constraint rows: equality, friction, limit, contact)."""
-        d, m = self.data, self.model
-        ne, nf, nl = d.ne, d.nf, d.nl
-        internal = self._internal
-        internal[:] = 0.0
+    def _accumulate_truth(self, xf_any: bool) -> None:
+        """Sum, over the steps of a period, the constraint forces and the arm
+        joints' own friction-loss and limit forces (MuJoCo orders the
+        constraint rows: equality, friction, limit, contact), and the test
+        forces applied to robot bodies (``xfrc_applied``)."""
+        d = self.data
+        self._qc_sum += self._qfrc_constraint
+        nf, nl = d.nf, d.nl
         if nf:
-            ids = d.efc_id[ne:ne + nf]
-            typ = d.efc_type[ne:ne + nf]
-            f = d.efc_force[ne:ne + nf]
-            sel = typ == _FRICTION_DOF
-            internal[ids[sel]] += f[sel]
+            ne = d.ne
+            if nf == self.n and self._arm_friction_rows:
+                self._fr_arm_sum += d.efc_force[ne:ne + nf]
+            else:
+                ids = d.efc_id[ne:ne + nf]
+                f = d.efc_force[ne:ne + nf]
+                if self._tendon_friction:
+                    sel = d.efc_type[ne:ne + nf] == _FRICTION_DOF
+                    ids, f = ids[sel], f[sel]
+                self._internal_sum[ids] += f  # one row per dof: no repeated index
         if nl:
+            m = self.model
+            ne = d.ne
             for i in range(ne + nf, ne + nf + nl):
                 if d.efc_type[i] != _LIMIT_JOINT:
                     continue
                 jid = int(d.efc_id[i])
                 lo, hi = m.jnt_range[jid]
                 sgn = 1.0 if d.qpos[m.jnt_qposadr[jid]] < 0.5 * (lo + hi) else -1.0
-                internal[m.jnt_dofadr[jid]] += sgn * d.efc_force[i]
-        np.subtract(d.qfrc_constraint, internal, out=internal)
-        internal += d.qfrc_applied
-        xf = d.xfrc_applied
-        if xf.any():  # test forces applied to robot bodies
+                self._internal_sum[m.jnt_dofadr[jid]] += sgn * d.efc_force[i]
+        if xf_any:
+            m = self.model
+            xf = d.xfrc_applied
             qx = self._qfrc_x
             for b in self._robot_bodies:
                 if xf[b].any():
                     qx[:] = 0.0
                     mujoco.mj_applyFT(m, d, xf[b, :3], xf[b, 3:], d.xipos[b], int(b), qx)
-                    internal += qx
-        self._tau_ext_sum += internal[self._dadr]
+                    self._qx_sum += qx
+
+    def _finish_truth(self, xf_any: bool) -> None:
+        """τ_ext on the arm joints, the mean over the period just run: all
+        constraint forces minus the joints' own friction-loss and limit forces,
+        plus the applied ones (``qfrc_applied`` is constant over the period)."""
+        d = self.data
+        internal = self._internal
+        np.subtract(self._qc_sum, self._internal_sum, out=internal)
+        if xf_any:
+            internal += self._qx_sum
+        internal.take(self._dadr, out=self._tau_ext)
+        self._tau_ext -= self._fr_arm_sum
+        self._tau_ext /= self.substeps
+        d.qfrc_applied.take(self._dadr, out=self._qa)
+        self._tau_ext += self._qa
+        self._mu_true[:] = np.nan
+        self._mu_true_stale = True
 
     def read(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Measured q, q̇ and the estimated wrench µ per controller axis."""
@@ -563,8 +629,8 @@ class MujocoCell:
         d = self.data
         nz = self.noise
         q, v = self._q_meas, self._v_meas
-        q[:] = d.qpos[self._qadr]
-        v[:] = d.qvel[self._dadr]
+        d.qpos.take(self._qadr, out=q)
+        d.qvel.take(self._dadr, out=v)
         if nz.q_noise_rad > 0:
             self.rng.standard_normal(out=self._nbuf)
             self._nbuf *= nz.q_noise_rad
@@ -574,7 +640,7 @@ class MujocoCell:
             self._nbuf *= nz.v_noise_rad_s
             v += self._nbuf
         if not self._have_tau:  # before the first period: the holding torque
-            self._tau_meas[:] = d.qfrc_actuator[self._dadr]
+            d.qfrc_actuator.take(self._dadr, out=self._tau_meas)
         tau = self._tau_meas
         if nz.torque_noise_Nm > 0:
             self.rng.standard_normal(out=self._nbuf)
@@ -590,7 +656,10 @@ class MujocoCell:
         self.wall_time += _time.perf_counter() - t0
         if self._q_cmd is not None:
             assert self._v_cmd is not None
-            if float(np.max(np.abs(self._q_cmd - q))) > self.resync_rad:
+            dq = self._rbuf
+            np.subtract(self._q_cmd, q, out=dq)
+            np.abs(dq, out=dq)
+            if dq.max() > self.resync_rad:
                 self._q_cmd[:] = q
                 self._v_cmd[:] = v
                 self.resyncs += 1
@@ -621,9 +690,11 @@ class MujocoCell:
         forces act on the hands)."""
         if not self.track_truth:
             raise ConfigError("this cell was built with track_truth=False")
-        if np.isnan(self._mu_true).all():
-            q, _ = self.true_joint_state()
-            self._true_estimator.estimate(self._truth_stack.evaluate(q), self._tau_ext, out=self._mu_true)
+        if self._mu_true_stale:
+            q = self._q_true
+            self.data.qpos.take(self._qadr, out=q)
+            self._true_estimator.estimate(self._stack.evaluate(q), self._tau_ext, out=self._mu_true)
+            self._mu_true_stale = False
         return self._mu_true
 
     def true_contact_force(self, axis: str | int, direction: int = 1) -> float:
@@ -656,7 +727,7 @@ class MujocoCell:
     # ------------------------------------------------------------ named poses
     def _frame_pose(self, frame: str) -> pin.SE3:
         """Pose of a controller-model frame at the measured q (the controller's view)."""
-        model, data = self._truth_stack.model, self._truth_stack.data
+        model, data = self._stack.model, self._pose_data
         q = self._q_meas if self.observer.initialized else self.data.qpos[self._qadr].copy()
         pin.framesForwardKinematics(model, data, q)
         return pin.SE3(data.oMf[model.getFrameId(frame)])

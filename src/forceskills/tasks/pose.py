@@ -66,14 +66,6 @@ def normalize_components(components: Sequence[str] | str) -> tuple[str, ...]:
     return tuple(sorted(out, key=COMPONENTS.index))
 
 
-def _skew(a: np.ndarray, out: np.ndarray) -> np.ndarray:
-    """[a]x, so that [a]x b = a × b (filled in place)."""
-    out[0, 1], out[0, 2] = -a[2], a[1]
-    out[1, 0], out[1, 2] = a[2], -a[0]
-    out[2, 0], out[2, 1] = -a[1], a[0]
-    return out
-
-
 @dataclass
 class TaskState:
     """One evaluation of a task variable (all arrays preallocated, reused)."""
@@ -138,28 +130,30 @@ class PoseTask:
         self.dim = m
         #: all six components over all joints: no row/column selection per cycle
         self._full = m == 6 and self._others.size == 0
-        # workspace
-        self._poseF = np.eye(4)
-        self._poseL = np.eye(4)
-        self._JF = np.zeros((6, n))
-        self._JL = np.zeros((6, n))
-        self._tF = np.zeros(6)
-        self._tL = np.zeros(6)
-        self._aF = np.zeros(6)
-        self._aL = np.zeros(6)
-        self._J6 = np.zeros((6, n))
+        # workspace: the pre-rotation block B = [J | twist | J̇q̇] (6 x (n+2)) of the
+        # follower relative to the leader, its rotation by R_Lᵀ (linear rows
+        # into ``_out``, angular rows into ``_A``), then T⁻¹ on the angular rows
+        k = n + 2
+        self._B = np.zeros((6, k))
+        self._A = np.zeros((3, k))
+        self._C = np.zeros((3, n))
+        self._d = np.zeros(3)
+        self._R = np.zeros((3, 3))
+        self._out = np.zeros((6, k))  # the task's [J6 | ẋ6 | J̇q̇6] before row/column selection
         self._x6 = np.zeros(6)
-        self._xd6 = np.zeros(6)
-        self._dd6 = np.zeros(6)
+        self._e = np.zeros(3)
+        self._Te = np.zeros(3)
         self._Tinv = np.zeros((3, 3))
         self._Tdot = np.zeros((3, 3))
-        self._R = np.eye(3)
-        self._S1 = np.zeros((3, 3))
-        self._S2 = np.zeros((3, 3))
-        self.state = TaskState(
-            x=np.zeros(m), xdot=np.zeros(m), J=np.zeros((m, len(self.columns))),
-            dJdq=np.zeros(m), drift=np.zeros(m), columns=self.columns,
-        )
+        self._S = np.zeros((3, 3))
+        if self._full:  # the state is a view of the workspace: no copies per cycle
+            self.state = TaskState(x=self._x6, xdot=self._out[:, n], J=self._out[:, :n], dJdq=self._out[:, n + 1],
+                                   drift=np.zeros(m), columns=self.columns)
+        else:
+            self.state = TaskState(
+                x=np.zeros(m), xdot=np.zeros(m), J=np.zeros((m, len(self.columns))),
+                dJdq=np.zeros(m), drift=np.zeros(m), columns=self.columns,
+            )
 
     @property
     def m(self) -> int:
@@ -174,66 +168,114 @@ class PoseTask:
             if q.shape != (rob.nq,) or v.shape != (rob.nq,):
                 raise TaskError(f"q and v must have shape ({rob.nq},)")
             rob.update_kinematics(q, v)
-        rob.read_frame(self._fid, self._poseF, self._JF, self._tF, self._aF)
-        RF = self._poseF[:3, :3]
-        pF = self._poseF[:3, 3]
-        vF, wF = self._tF[:3], self._tF[3:]
-        aF, alF = self._aF[:3], self._aF[3:]
-        J6, x6, xd6, dd6 = self._J6, self._x6, self._xd6, self._dd6
-        if self._lid is None:
-            x6[:3] = pF
-            self._R[:, :] = RF
-            J6[:, :] = self._JF
-            xd6[:] = self._tF
-            dd6[:] = self._aF
-        else:
-            rob.read_frame(self._lid, self._poseL, self._JL, self._tL, self._aL)
-            RL = self._poseL[:3, :3]
-            pL = self._poseL[:3, 3]
-            vL, wL = self._tL[:3], self._tL[3:]
-            aL, alL = self._aL[:3], self._aL[3:]
-            d = pF - pL
-            dd = vF - vL
-            RLt = RL.T
-            x6[:3] = RLt @ d
-            np.matmul(RLt, RF, out=self._R)
-            Sd = _skew(d, self._S1)
-            Sw = _skew(wL, self._S2)
-            JwL = self._JL[3:]
-            # [d]x J_wL: the leader's rotation swings the follower's offset
-            J6[:3] = RLt @ (self._JF[:3] - self._JL[:3] + Sd @ JwL)
-            J6[3:] = RLt @ (self._JF[3:] - JwL)
-            y = dd - Sw @ d
-            xd6[:3] = RLt @ y
-            wr = wF - wL
-            xd6[3:] = RLt @ wr
-            dd6[:3] = RLt @ ((aF - aL) + Sd @ alL - Sw @ (dd + y))
-            dd6[3:] = RLt @ ((alF - alL) - Sw @ wr)
-        # Euler part: angles, rates and their J̇q̇
-        matrix_to_euler(self._R, x6[3:])
-        phi, theta = x6[3], x6[4]
-        ct = math.cos(theta)
-        Tinv = rate_matrix_inverse(phi, theta, self._Tinv)
-        edot = Tinv @ xd6[3:]
-        Tdot = rate_matrix_dot(phi, theta, edot[0], edot[1], self._Tdot)
-        J6[3:] = Tinv @ J6[3:]
-        dd6[3:] = Tinv @ (dd6[3:] - Tdot @ edot)
-        xd6[3:] = edot
+        self._compute(True)
         st = self.state
-        if self._full:
-            st.x[:] = x6
-            st.dJdq[:] = dd6
-            st.xdot[:] = xd6
-            st.J[:, :] = J6
-        else:
-            rows = self._rows
-            st.x[:] = x6[rows]
-            st.dJdq[:] = dd6[rows]
-            st.xdot[:] = xd6[rows]
-            Jr = J6[rows]
+        if not self._full:
+            n = rob.nq
+            out, rows = self._out, self._rows
+            st.x[:] = self._x6[rows]
+            st.xdot[:] = out[rows, n]
+            st.dJdq[:] = out[rows, n + 1]
+            Jr = out[rows, :n]
             st.J[:, :] = Jr[:, self.columns]
             if self._others.size:
-                st.drift[:] = Jr[:, self._others] @ v[self._others]
+                np.matmul(Jr[:, self._others], v[self._others], out=st.drift)
+        return st
+
+    def evaluate_jacobian(self, q: np.ndarray, update: bool = True) -> TaskState:
+        """Value and Jacobian only, at q (the wrench estimators' need).
+
+        ``xdot``, ``dJdq`` and ``drift`` of the returned state are left as they
+        were. With ``update=False`` the robot workspace is assumed filled by
+        ``robot.update_kinematics(q)`` (velocities are not read)."""
+        rob = self.robot
+        if update:
+            if q.shape != (rob.nq,):
+                raise TaskError(f"q must have shape ({rob.nq},)")
+            rob.update_kinematics(q)
+        n = rob.nq
+        self._compute(False)
+        st = self.state
+        if not self._full:
+            rows = self._rows
+            st.x[:] = self._x6[rows]
+            Jr = self._out[rows, :n]
+            st.J[:, :] = Jr[:, self.columns]
+        return st
+
+    def _compute(self, motion: bool) -> None:
+        """Fill x6 and [J6 | ẋ6 | J̇q̇6] (``motion=False``: x6 and J6 only), eq. (3), (45), (46)."""
+        rob = self.robot
+        n = rob.nq
+        k = n + 2 if motion else n
+        RF, pF, JF, tF, aF = rob.frame_data(self._fid, motion)
+        out, x6, B, A = self._out, self._x6, self._B, self._A
+        if self._lid is None:
+            x6[:3] = pF
+            R = RF
+            B[:, :n] = JF
+            if motion:
+                assert tF is not None and aF is not None
+                B[:, n] = tF
+                B[:, n + 1] = aF
+                out[:3] = B[:3]
+            else:
+                out[:3, :n] = JF[:3]
+            A = B[3:]  # the angular rows go through T⁻¹ only
+        else:
+            RL, pL, JL, tL, aL = rob.frame_data(self._lid, motion)
+            d = self._d
+            np.subtract(pF, pL, out=d)
+            RLt = RL.T
+            np.matmul(RLt, d, out=x6[:3])
+            R = self._R
+            np.matmul(RLt, RF, out=R)
+            # B: linear rows J_vF − J_vL + [d]x J_ωL (the leader's rotation swings
+            # the follower's offset), angular rows J_ωF − J_ωL
+            Bj = B[:, :n]
+            np.subtract(JF, JL, out=Bj)
+            d0, d1, d2 = d.tolist()
+            S = self._S
+            S[0, 1], S[0, 2], S[1, 0], S[1, 2], S[2, 0], S[2, 1] = -d2, d1, d2, -d0, -d1, d0
+            np.matmul(S, JL[3:], out=self._C)
+            Bj[:3] += self._C
+            if motion:
+                assert tF is not None and aF is not None and tL is not None and aL is not None
+                # twist and J̇q̇ columns (base coordinates), with y = ḋ − ω_L × d:
+                # [y | ω_F − ω_L] and [a_F − a_L + d × α_L − ω_L × (ḋ + y) | α_F − α_L − ω_L × (ω_F − ω_L)]
+                vf0, vf1, vf2, wf0, wf1, wf2 = tF.tolist()
+                vl0, vl1, vl2, w0, w1, w2 = tL.tolist()
+                af0, af1, af2, bf0, bf1, bf2 = aF.tolist()
+                al0, al1, al2, b0, b1, b2 = aL.tolist()
+                dd0, dd1, dd2 = vf0 - vl0, vf1 - vl1, vf2 - vl2
+                y0, y1, y2 = dd0 + d1 * w2 - d2 * w1, dd1 + d2 * w0 - d0 * w2, dd2 + d0 * w1 - d1 * w0
+                r0, r1, r2 = wf0 - w0, wf1 - w1, wf2 - w2
+                u0, u1, u2 = dd0 + y0, dd1 + y1, dd2 + y2
+                B[:, n] = (y0, y1, y2, r0, r1, r2)
+                B[:, n + 1] = (af0 - al0 + (d1 * b2 - d2 * b1) - (w1 * u2 - w2 * u1),
+                               af1 - al1 + (d2 * b0 - d0 * b2) - (w2 * u0 - w0 * u2),
+                               af2 - al2 + (d0 * b1 - d1 * b0) - (w0 * u1 - w1 * u0),
+                               bf0 - b0 - (w1 * r2 - w2 * r1),
+                               bf1 - b1 - (w2 * r0 - w0 * r2),
+                               bf2 - b2 - (w0 * r1 - w1 * r0))
+            Bk = B if motion else Bj
+            np.matmul(RLt, Bk[:3], out=out[:3, :k])
+            np.matmul(RLt, Bk[3:], out=A[:, :k])
+        # Euler part: angles, rates and their J̇q̇
+        matrix_to_euler(R, x6[3:])
+        phi, theta = float(x6[3]), float(x6[4])
+        ct = math.cos(theta)
+        Tinv = rate_matrix_inverse(phi, theta, self._Tinv)
+        if motion:
+            e = self._e
+            np.matmul(Tinv, A[:, n], out=e)
+            e0, e1 = e.tolist()[:2]
+            Tdot = rate_matrix_dot(phi, theta, e0, e1, self._Tdot)
+            np.matmul(Tdot, e, out=self._Te)
+            A[:, n + 1] -= self._Te
+            np.matmul(Tinv, A, out=out[3:])
+        else:
+            np.matmul(Tinv, A[:, :n], out=out[3:, :n])
+        st = self.state
         st.cos_theta = ct
         st.singular = bool(self._needs_inverse and abs(ct) < SINGULARITY_COS)
-        return st

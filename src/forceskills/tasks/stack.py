@@ -32,21 +32,35 @@ class TaskJacobianStack:
         self.n = rob.nq
         self.m = controller.m
         self.J = np.zeros((self.m, self.n))
-        self._zero = np.zeros(self.n)
-        self._tasks: list[tuple[slice, PoseTask]] = []
+        # J is kept for the q it was evaluated at: the cell asks for it at the
+        # measured q (the observer's wrench) and at the true q (the evaluation's
+        # true wrench), the same q unless the measurement is noisy
+        self._q = np.full(self.n, np.nan)
+        self._differs = np.zeros(self.n, dtype=bool)
+        self.evaluations = 0
+        #: (rows, twin task, whether it spans every joint); the blocks outside a task's columns stay zero
+        self._tasks: list[tuple[slice, PoseTask, bool]] = []
         r = 0
         for t in controller.tasks:
             twin = PoseTask(self.robot, t.follower, t.leader, t.components, follower_joints=t.follower_joints,
                             name=t.name)
-            self._tasks.append((slice(r, r + t.dim), twin))
+            self._tasks.append((slice(r, r + t.dim), twin, twin.columns.size == self.n))
             r += t.dim
 
     def evaluate(self, q: np.ndarray) -> np.ndarray:
-        """The stacked Jacobian at q (zero outside each task's columns)."""
-        self.robot.update_kinematics(q, self._zero)
-        for rows, task in self._tasks:
-            st = task.evaluate(q, self._zero, update=False)
-            blk = self.J[rows]
-            blk[:, :] = 0.0
-            blk[:, st.columns] = st.J
+        """The stacked Jacobian at q (zero outside each task's columns).
+
+        Returns the stack's own array (read it, do not write to it); a call at
+        the q of the previous one returns it unchanged without a kinematics pass."""
+        if not np.count_nonzero(np.not_equal(q, self._q, out=self._differs)):
+            return self.J
+        self.robot.update_kinematics(q)
+        for rows, task, all_columns in self._tasks:
+            st = task.evaluate_jacobian(q, update=False)
+            if all_columns:
+                self.J[rows] = st.J
+            else:
+                self.J[rows, st.columns] = st.J
+        self._q[:] = q
+        self.evaluations += 1
         return self.J
