@@ -14,6 +14,17 @@ import numpy as np
 from forceskills.control.controller import ReactiveForceController
 
 
+def with_noise(rng: np.random.Generator, value: np.ndarray, std: float, buf: np.ndarray) -> np.ndarray:
+    """A measurement: ``value`` plus white noise N(0, std²) per element, written
+    into ``buf`` (``value`` itself when std = 0; nothing allocated)."""
+    if not std > 0:
+        return value
+    rng.standard_normal(out=buf)
+    buf *= std
+    buf += value
+    return buf
+
+
 class Cell(Protocol):
     """What a program needs from a robot cell."""
 

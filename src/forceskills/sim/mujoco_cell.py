@@ -50,6 +50,8 @@ from forceskills.estimation.momentum_observer import FrictionModel, MomentumObse
 from forceskills.estimation.wrench import WrenchBlock, WrenchEstimator
 from forceskills.robots.model import RobotModel
 from forceskills.sim import pipette_scene as ps
+from forceskills.sim.cell import with_noise
+from forceskills.sim.joint_limit_forces import add_joint_limit_forces
 from forceskills.tasks.stack import TaskJacobianStack
 from forceskills.tasks.pose import COMPONENTS, PoseTask
 
@@ -57,7 +59,6 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 _ALIASES = {"leader": "left", "follower": "right", "l": "left", "r": "right", "left": "left", "right": "right"}
 _FRICTION_DOF = int(mujoco.mjtConstraint.mjCNSTR_FRICTION_DOF)
-_LIMIT_JOINT = int(mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT)
 #: --set keys the factory understands
 CELL_PARAMS = ("x_offset_mm", "y_offset_mm", "phi_offset_deg", "theta_offset_deg", "psi_offset_deg",
                "clearance_mm", "stiffness_N_m", "torque_noise_Nm", "q_noise_rad", "v_noise_rad_s", "rate_hz",
@@ -587,15 +588,7 @@ class MujocoCell:
                     ids, f = ids[sel], f[sel]
                 self._internal_sum[ids] += f  # one row per dof: no repeated index
         if nl:
-            m = self.model
-            ne = d.ne
-            for i in range(ne + nf, ne + nf + nl):
-                if d.efc_type[i] != _LIMIT_JOINT:
-                    continue
-                jid = int(d.efc_id[i])
-                lo, hi = m.jnt_range[jid]
-                sgn = 1.0 if d.qpos[m.jnt_qposadr[jid]] < 0.5 * (lo + hi) else -1.0
-                self._internal_sum[m.jnt_dofadr[jid]] += sgn * d.efc_force[i]
+            add_joint_limit_forces(self.model, d, self._internal_sum)
         if xf_any:
             m = self.model
             xf = d.xfrc_applied
@@ -641,17 +634,8 @@ class MujocoCell:
             v += self._nbuf
         if not self._have_tau:  # before the first period: the holding torque
             d.qfrc_actuator.take(self._dadr, out=self._tau_meas)
-        tau = self._tau_meas
-        if nz.torque_noise_Nm > 0:
-            self.rng.standard_normal(out=self._nbuf)
-            self._nbuf *= nz.torque_noise_Nm
-            self._nbuf += self._tau_meas
-            tau = self._nbuf
-        if self.observer.initialized:
-            r = self.observer.update(q, v, tau, self.ts)
-        else:
-            self.observer.reset(q, v)
-            r = self.observer.r
+        tau = with_noise(self.rng, self._tau_meas, nz.torque_noise_Nm, self._nbuf)
+        r = self.observer.update(q, v, tau, self.ts)  # the first call only initialises (r = 0)
         self.estimator.estimate(self._stack.evaluate(q), r, out=self._mu)
         self.wall_time += _time.perf_counter() - t0
         if self._q_cmd is not None:

@@ -36,11 +36,12 @@ from forceskills.estimation.momentum_observer import FrictionModel, MomentumObse
 from forceskills.estimation.wrench import WrenchEstimator
 from forceskills.robots.loader import _panda_urdf, load_robot
 from forceskills.robots.model import RobotModel
+from forceskills.sim.cell import with_noise
+from forceskills.sim.joint_limit_forces import add_joint_limit_forces
 from forceskills.tasks.pose import COMPONENTS, PoseTask
 from forceskills.tasks.stack import TaskJacobianStack
 
 MM = 1e-3
-_LIMIT_JOINT = int(mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT)
 #: the command is re-synchronised to the measurement when they differ by more than this on a joint (rad)
 RESYNC_RAD = 0.02
 #: start configuration of the arm (Franka's "ready" pose)
@@ -397,7 +398,6 @@ class PandaPegCell:
         self._v_cmd = np.zeros(n)
         self._mu = np.zeros(self.controller.m)
         self._mu_true = np.zeros(self.controller.m)
-        self._first = True
         self._stack = TaskJacobianStack(self.controller)
         # ---- servo reference and measurement work arrays (the hot loop allocates nothing it can avoid)
         N, dt = self.substeps, float(m.opt.timestep)
@@ -457,18 +457,8 @@ class PandaPegCell:
         d.qvel.take(self._dadr, out=v)
         if not self._have_tau:  # before the first period: the holding torque
             self._tau[:] = d.qfrc_actuator[self._dadr]
-        tau = self._tau
-        if self.torque_noise > 0:
-            self.rng.standard_normal(out=self._nbuf)
-            self._nbuf *= self.torque_noise
-            self._nbuf += self._tau
-            tau = self._nbuf
-        if self._first:
-            self.observer.reset(q, v)
-            self._first = False
-            r = self.observer.r
-        else:
-            r = self.observer.update(q, v, tau, self.ts)
+        tau = with_noise(self.rng, self._tau, self.torque_noise, self._nbuf)
+        r = self.observer.update(q, v, tau, self.ts)  # the first call only initialises (r = 0)
         self.estimator.estimate(self._jacobian(q), r, out=self._mu)
         self.wall_time += _time.perf_counter() - t0
         e = self._tmp
@@ -563,14 +553,7 @@ class PandaPegCell:
         d, m = self.data, self.model
         internal = self._internal
         np.copyto(internal, d.qfrc_constraint)
-        ne, nf, nl = d.ne, d.nf, d.nl
-        for i in range(ne + nf, ne + nf + nl):
-            if d.efc_type[i] != _LIMIT_JOINT:
-                continue
-            jid = int(d.efc_id[i])
-            lo, hi = m.jnt_range[jid]
-            sgn = 1.0 if d.qpos[m.jnt_qposadr[jid]] < 0.5 * (lo + hi) else -1.0
-            internal[m.jnt_dofadr[jid]] -= sgn * d.efc_force[i]
+        add_joint_limit_forces(m, d, internal, -1.0)
         internal += d.qfrc_applied
         self._tau_ext_sum += internal[self._dadr]
 
