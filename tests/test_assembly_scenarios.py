@@ -61,15 +61,10 @@ def _cap(**kw: float) -> dict:
     return _CAP_RUNS[key]
 
 
-def _assert_fastened_in_band(rep: dict) -> dict:
+def _assert_fastened(rep: dict) -> dict:
     m = rep["metrics"]
     assert rep["success"] and m["fastened"] and m["cap_locked"], rep["trace"]
     assert not m["contact_lost"]
-    assert m["force_min_N"] >= 0.2
-    # after the entry transient (the paper starts the rotation at the switching
-    # force 0.5 N = F_max, see test_switching_below_f_max_keeps_the_whole_rotation_in_band)
-    assert m["force_max_settled_N"] <= 0.5
-    assert m["time_above_f_max_s"] <= 0.1
     # the torque guard fires on the *estimated* |tau_z| >= 0.05 N m at the slot end; the
     # true torque has risen to within the estimate's error of it
     stop = next(e for e in rep["trace"] if e["state"] == "stopping")
@@ -79,30 +74,39 @@ def _assert_fastened_in_band(rep: dict) -> dict:
     return m
 
 
+def _assert_in_band_throughout(m: dict) -> None:
+    """Section 7.3's bound on the true (bayonet) force, over the whole rotation."""
+    assert 0.2 <= m["force_min_N"] and m["force_max_N"] <= 0.5 and m["time_above_f_max_s"] == 0.0
+
+
 @pytest.mark.parametrize("stiffness", [1300.0, 1450.0, 1600.0])
 def test_cap_rotation_keeps_the_force_in_its_band(stiffness: float) -> None:
-    m = _assert_fastened_in_band(_cap(stiffness_N_m=stiffness))
+    rep = _cap(stiffness_N_m=stiffness)
+    assert "0.4 N" in next(e for e in rep["trace"] if e["state"] == "screw")["reason"]
+    m = _assert_fastened(rep)
+    _assert_in_band_throughout(m)
     assert m["cap_tilt_deg"] <= 1.0  # no offsets: the cap sits square on the body
 
 
 @pytest.mark.parametrize("stiffness", [1300.0, 1600.0])
 def test_cap_rotation_with_5deg_offsets(stiffness: float) -> None:
     """Section 7.3: 5 deg on phi and theta of the approach pose, K at both ends of the interval."""
-    m = _assert_fastened_in_band(_cap(stiffness_N_m=stiffness, phi_offset_deg=5.0, theta_offset_deg=5.0))
+    m = _assert_fastened(_cap(stiffness_N_m=stiffness, phi_offset_deg=5.0, theta_offset_deg=5.0))
+    _assert_in_band_throughout(m)
     # the paper's rotational admittance does not level the cap: it latches tilted
     assert m["cap_tilt_deg"] > 2.0
 
 
-def test_switching_below_f_max_keeps_the_whole_rotation_in_band() -> None:
-    """Switching at 0.4 N (two noise boxes below F_max) instead of the paper's
-    0.5 N removes the entry transient: the true force never leaves [0.2, 0.5] N
-    (10 of 10 runs over seeds 0-4 and K = 1300, 1600 N/m; 0.45 N: 7 of 10)."""
-    rep = _cap(stiffness_N_m=1600.0, phi_offset_deg=5.0, theta_offset_deg=5.0, switch_force_N=0.4)
-    m = rep["metrics"]
-    screw = next(e for e in rep["trace"] if e["state"] == "screw")
-    assert "0.4 N" in screw["reason"]
-    assert rep["success"] and m["fastened"] and not m["contact_lost"]
-    assert 0.2 <= m["force_min_N"] and m["force_max_N"] <= 0.5 and m["time_above_f_max_s"] == 0.0
+def test_the_papers_switching_force_keeps_the_entry_transient_small() -> None:
+    """With the paper's F_z^thr,up = 0.5 N = F_max the rotation starts on the
+    bound: the true force can be above F_max for a few tens of ms at the entry
+    (0.552 N for 40 ms in this run), in band after it (docs/simulation.md)."""
+    rep = _cap(stiffness_N_m=1600.0, phi_offset_deg=5.0, theta_offset_deg=5.0, switch_force_N=0.5)
+    assert "0.5 N" in next(e for e in rep["trace"] if e["state"] == "screw")["reason"]
+    m = _assert_fastened(rep)
+    # the entry transient stays small and short, the rest of the rotation in band
+    assert m["force_max_N"] <= 0.6 and m["time_above_f_max_s"] <= 0.1
+    assert 0.2 <= m["force_min_N"] and m["force_max_settled_N"] <= 0.5
 
 
 def test_force_estimate_error_during_the_rotation() -> None:

@@ -35,7 +35,9 @@ def test_paper_parameters() -> None:
     assert (INS.speed, INS.M, INS.M_rot, INS.D, INS.D_rot, INS.f_up, INS.f_down) == (
         0.075, 0.2, 0.1, 15.0, 15.0, 1.0, 0.5)
     assert (CAP.speed, CAP.M, CAP.M_rot, CAP.D, CAP.D_rot) == (0.001, 0.5, 0.2, 40.0, 50.0)
-    assert (CAP.f_switch, CAP.F_min, CAP.F_max, CAP.K_min, CAP.K_max) == (0.5, 0.2, 0.5, 1300.0, 1600.0)
+    assert (CAP.F_min, CAP.F_max, CAP.K_min, CAP.K_max) == (0.2, 0.5, 1300.0, 1600.0)
+    # the one departure: the paper switches at 0.5 N = F_max, on the bound (docs/simulation.md)
+    assert CAP.f_switch == 0.4
     assert (CAP.screw_speed, CAP.tau_thr) == (0.1, 0.05)
 
 

@@ -386,9 +386,10 @@ register(Scenario(
 ))
 #: the paper switches to the rotation at F_z^thr,up = F_max = 0.5 N: on the
 #: boundary of the invariant set, so the estimate's lag puts the true force
-#: above F_max at the switch (docs/simulation.md, "The entry transient")
-_CAP = (Param("switch_force_N", 0.5, "N", "F_z^thr,up: |Fz| that ends the approach and starts the rotation (the "
-              "program's cap.f_switch)", float, 0.05, 5.0),)
+#: above F_max at the switch; the shipped programs switch at 0.4 N, and 0.5
+#: reproduces the paper (docs/simulation.md, "The entry transient")
+_CAP = (Param("switch_force_N", 0.4, "N", "F_z^thr,up: |Fz| that ends the approach and starts the rotation (the "
+              "program's cap.f_switch; the paper: 0.5)", float, 0.05, 5.0),)
 
 register(Scenario(
     "cap-rotation",

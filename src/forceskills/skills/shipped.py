@@ -8,7 +8,8 @@ the conversion the parser uses, so the floats are identical.
 Paper parameters: insertion (6.3) ż_trg = 75 mm/s, M = 0.2 kg,
 M_rot = 0.1 kg·m²/rad, D = 15 N·s/m, D_rot = 15 N·m·s/rad, F_z^up = 1 N,
 F_z^down = 0.5 N; cap (7.3) ż_trg = 1 mm/s, M = 0.5 kg, M_rot = 0.2 kg·m²/rad,
-D = 40 N·s/m, D_rot = 50 N·m·s/rad, switch at 0.5 N, F ∈ [0.2, 0.5] N,
+D = 40 N·s/m, D_rot = 50 N·m·s/rad, switch at 0.4 N (the paper: 0.5 N = F_max, see
+docs/simulation.md), F ∈ [0.2, 0.5] N,
 K ∈ [1300, 1600] N/m, ψ̇_trg = 0.1 rad/s, |τ_z^thr| = 0.05 N·m.
 """
 
@@ -57,7 +58,7 @@ class CapParams:
     M_rot: float = si(0.2, "kgm2/rad")
     D: float = si(40, "Ns/m")
     D_rot: float = si(50, "Nms/rad")
-    f_switch: float = si(0.5, "N")
+    f_switch: float = si(0.4, "N")
     F_min: float = si(0.2, "N")
     F_max: float = si(0.5, "N")
     K_min: float = si(1300, "N/m")
