@@ -122,7 +122,14 @@ def test_pipette_assembles_end_to_end(seed: int) -> None:
     m = rep["metrics"]
     assert rep["success"] and m["assembled"] and m["inserted"] and m["fastened"], rep["trace"]
     assert not m["contact_lost"]
-    assert rep["look_and_move"]  # which way the bayonet angle was measured is reported
+    _assert_in_band_throughout(m)
+    # which way the bayonet angle was measured is reported: by the camera where
+    # rendering works (a look after the grasp used to overwrite it with the
+    # scene-state fallback: the cap had left the fixture)
+    from forceskills.sim.mujoco_cell import make_pipette_cell
+
+    rendering = make_pipette_cell("bare", {}).rendering_available()
+    assert rep["look_and_move"] == ("camera" if rendering else "scene_state")
 
 
 class _PosedCell:

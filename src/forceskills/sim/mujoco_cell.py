@@ -379,6 +379,10 @@ class MujocoCell:
         g = self.grippers[side]
         if g.held is not None:
             self.data.eq_active[g.eq_id] = 0
+        if g.held == "cap":
+            # the cap is put down somewhere: the next cap pose needs a new look (until
+            # then cap_lift and the like are planned from the look taken before the grasp)
+            self._look_yaw = None
         for k, gid in enumerate(self._finger_geoms[side]):
             self.model.geom_contype[gid] = self._finger_contype[side][k]
         g.held, g.eq_id = None, -1
@@ -894,7 +898,6 @@ class MujocoCell:
         """After a cap grasp planned by the look: γ from the look and the measured TCP pose."""
         if part != "cap" or side != "right":
             return
-        self._look_yaw = None  # the cap leaves the fixture: a new look is needed next time
         yaw = self._grasp_yaw_plan
         if yaw is None or self.info.get("look_and_move") != "camera":
             self._cap_in_tcp = self._gamma_from_state()
