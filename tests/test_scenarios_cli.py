@@ -55,3 +55,15 @@ def test_bad_input_exits_2_without_traceback(argv: list[str], needle: str, capsy
 def test_failed_run_exits_1(capsys: pytest.CaptureFixture[str]) -> None:
     # a damping below K*Ts/2 makes the 1-DoF admittance loop unstable: the scenario fails
     assert main(["run", "admittance-1dof", "--set", "damping=2.0", "--set", "mass=0.05"]) == 1
+
+
+def test_snapshots_need_a_renderer_and_are_reported(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from forceskills.errors import ConfigError
+    from forceskills.scenarios.registry import RunOptions, run_scenario
+
+    with pytest.raises(ConfigError, match="no renderer"):
+        run_scenario("force-bound", {}, RunOptions(snapshots=((0.1, str(tmp_path / "x.png")),)))
+    rep = run_scenario("peg-in-hole", {"max_time_s": 0.2}, RunOptions(snapshots=((0.1, str(tmp_path / "s.png")),)))
+    (msg,) = rep["snapshots"]  # written, or a plain reason where GL is missing
+    assert (tmp_path / "s.png").is_file() == ("not written" not in msg)
+    assert rep["cell_timing"]["physics_steps"] == 4 * rep["controller"]["cycles"]

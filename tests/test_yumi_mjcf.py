@@ -9,11 +9,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import mujoco  # core dependencies: a missing one fails the suite, it does not skip it
 import numpy as np
+import pinocchio as pin
 import pytest
-
-mujoco = pytest.importorskip("mujoco")
-pin = pytest.importorskip("pinocchio")
 
 XML = Path(__file__).parents[1] / "src/forceskills/robots/data/yumi.xml"
 

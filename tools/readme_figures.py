@@ -2,23 +2,20 @@
 
     MUJOCO_GL=egl python tools/readme_figures.py [--out docs/img]
 
-Runs ``examples/pipette.task`` on the simulated YuMi (the same cell and
-program as ``forceskills run pipette``), saves two frames of the overview
-camera (during the insertion and during the cap rotation) and then draws the
-run's plot with ``forceskills run pipette --plot``. Prints the summary the
-README quotes.
+Runs the ``pipette`` scenario (``examples/pipette.task`` on the simulated
+YuMi, as ``forceskills run pipette``) once: two frames of the overview camera
+(during the insertion and during the cap rotation) and the run's plot, then
+prints the summary the README quotes.
 """
 
 from __future__ import annotations
 
 import argparse
-import subprocess
 import sys
 from pathlib import Path
 
-from forceskills.scenarios.assembly_scenarios import _make_cell, _overrides, _program_path
-from forceskills.skills.executor import run as run_program
-from forceskills.skills.language import load_program
+from forceskills.scenarios.registry import RunOptions, run_scenario
+from forceskills.scenarios.cli import print_summary
 
 #: (simulated time in s, file name): one frame in each phase
 FRAMES = ((1.40, "frame_insertion.png"), (25.0, "frame_cap_rotation.png"))
@@ -30,25 +27,19 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    p: dict = {}
-    program = load_program(_program_path("pipette", p), _overrides("pipette", p))
-    cell = _make_cell("pipette", p)
-    if not cell.rendering_available():
+    sink: list = []
+    options = RunOptions(snapshots=tuple((t, str(out / name)) for t, name in FRAMES))
+    report = run_scenario("pipette", {}, options, outcome_sink=sink)
+    for msg in report.get("snapshots", []):
+        print(msg)
+    if len(report.get("snapshots", [])) != len(FRAMES) or any("not written" in m for m in report["snapshots"]):
         print("rendering is not available here (set MUJOCO_GL=egl)", file=sys.stderr)
         return 1
-    pending = list(FRAMES)
-
-    def on_cycle(info: object) -> None:
-        if pending and cell.time >= pending[0][0]:
-            _, name = pending.pop(0)
-            cell.render(out / name)
-            print(f"frame at t = {cell.time:.2f} s -> {out / name}")
-
-    res = run_program(program, cell, 150.0, on_cycle=on_cycle)
-    cell.close()
-    print(f"program: {res.final_state}")
     plot = out / "pipette_run.png"
-    return subprocess.call([sys.executable, "-m", "forceskills.cli", "run", "pipette", "--plot", str(plot)])
+    sink[0].extra["_plot"](str(plot), report, sink[0])
+    print(f"plot written to {plot}")
+    print_summary(report)
+    return 0 if report["success"] else 1
 
 
 if __name__ == "__main__":

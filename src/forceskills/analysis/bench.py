@@ -19,14 +19,13 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import gc
 import json
 import math
 import platform
 import time
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any, Callable
 
 import numpy as np
 
@@ -258,35 +257,6 @@ from forceskills.analysis.campaign import bench_campaign as _bench_campaign  # n
 EXTRA_BENCHES.append(_bench_campaign)
 
 
-@contextlib.contextmanager
-def _capturing_cells(cells: list[Any]) -> Iterator[None]:
-    """Collect the MuJoCo cells built while the block runs (for their timers)."""
-    import forceskills.sim.mujoco_cell as mc
-
-    make = mc.make_pipette_cell
-
-    def capture(*a: Any, **k: Any) -> Any:
-        cell = make(*a, **k)
-        cells.append(cell)
-        return cell
-
-    mc.make_pipette_cell = capture  # type: ignore[assignment]
-    try:
-        yield
-    finally:
-        mc.make_pipette_cell = make  # type: ignore[assignment]
-
-
-def _physics_seconds(cell: Any) -> tuple[float | None, int]:
-    """Wall seconds MuJoCo spent in mj_step (its own timer) and the number of steps."""
-    import mujoco
-
-    if cell is None:
-        return None, 0
-    t = cell.data.timer[int(mujoco.mjtTimer.mjTIMER_STEP)]
-    return (float(t.duration) if t.number else None), int(t.number)
-
-
 def bench_pipette(args: argparse.Namespace) -> dict[str, Any]:
     """Real-time factor of full ``pipette`` runs (simulated over wall seconds, one
     process, median of ``--pipette-runs``) and where the wall time goes: MuJoCo's
@@ -299,20 +269,19 @@ def bench_pipette(args: argparse.Namespace) -> dict[str, Any]:
     runs: list[dict[str, Any]] = []
     for k in range(n):
         print(f"  pipette run {k + 1}/{n} for the real-time factor...", flush=True)
-        cells: list[Any] = []
-        with _capturing_cells(cells):
-            t0 = time.perf_counter()
-            rep = run_scenario("pipette", {})
-            wall = time.perf_counter() - t0
-        cell = cells[-1] if cells else None
-        physics, steps = _physics_seconds(cell)
+        t0 = time.perf_counter()
+        rep = run_scenario("pipette", {})
+        wall = time.perf_counter() - t0
+        timing = rep.get("cell_timing") or {}
+        physics = timing.get("physics_s") if timing.get("physics_steps") else None
+        steps = int(timing.get("physics_steps", 0))
         cycles = int(rep["controller"]["cycles"])
         sim = float(rep["sim_time_s"])
         run: dict[str, Any] = {"real_time_factor": sim / wall, "sim_time_s": sim, "wall_time_s": wall,
                                "assembled": rep["metrics"].get("assembled"), "cycles": cycles,
                                "controller_cycle_us": rep["controller"]["cycle_us"]}
-        if physics is not None and cell is not None:
-            cell_wall = float(cell.wall_time)
+        if physics is not None:
+            cell_wall = float(timing["cell_s"])
             run["breakdown_us_per_cycle"] = {
                 "physics_mj_step": 1e6 * physics / cycles,
                 "cell_python": 1e6 * (cell_wall - physics) / cycles,

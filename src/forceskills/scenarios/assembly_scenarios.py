@@ -261,6 +261,27 @@ def _video(cell: Any, options: RunOptions) -> Callable[[], str]:
     return finish
 
 
+def _snapshot(cell: Any, t: float, path: str) -> str:
+    """One frame of the overview camera; says what happened (the run goes on either way)."""
+    try:
+        cell.render(path)
+    except Exception as exc:  # RenderingUnavailable and GL errors
+        return f"snapshot at {t:g} s not written: {exc}"
+    return f"snapshot at {cell.time:.2f} s: {path}"
+
+
+def _cell_timing(cell: Any) -> dict[str, Any]:
+    """Where the cell's wall time went (for ``forceskills bench``): MuJoCo's own
+    step timer and the cell's read()/write() time, both in s."""
+    data, wall = getattr(cell, "data", None), getattr(cell, "wall_time", None)
+    if data is None or wall is None:
+        return {}
+    import mujoco
+
+    t = data.timer[int(mujoco.mjtTimer.mjTIMER_STEP)]
+    return {"physics_s": float(t.duration), "physics_steps": int(t.number), "cell_s": float(wall)}
+
+
 def _viewer(cell: Any, options: RunOptions) -> Callable[[], None]:
     if not options.viewer:
         return lambda: None
@@ -311,10 +332,15 @@ def _run(name: str, p: dict[str, Any], options: RunOptions) -> ScenarioOutcome:
     every = max(1, int(round(0.25 / cell.ts)))
     t_wall = time.perf_counter()
 
+    snapshots = sorted(options.snapshots)
+    snapshot_msgs: list[str] = []
+
     def on_cycle(info: Any) -> None:
         rec(info)
         if options.progress is not None and info.cycle % every == 0:
             options.progress(info.t, max_time, info.state)
+        while snapshots and info.t >= snapshots[0][0]:
+            snapshot_msgs.append(_snapshot(cell, *snapshots.pop(0)))
 
     try:
         result = run_program(program, cell, max_time, on_cycle=on_cycle)
@@ -322,6 +348,7 @@ def _run(name: str, p: dict[str, Any], options: RunOptions) -> ScenarioOutcome:
         close_viewer()
     wall = time.perf_counter() - t_wall
     video_msg = finish_video()
+    timing = _cell_timing(cell)
     s = rec.series()
     trace = result.trace
     metrics: dict[str, Any] = {"program": str(path), "final_state": result.final_state}
@@ -346,6 +373,10 @@ def _run(name: str, p: dict[str, Any], options: RunOptions) -> ScenarioOutcome:
     extra: dict[str, Any] = {"_plot": _plot_factory(name, p), "look_and_move": look}
     if video_msg:
         extra["video"] = video_msg
+    if snapshot_msgs:
+        extra["snapshots"] = snapshot_msgs
+    if timing:
+        extra["cell_timing"] = timing
     # the task succeeded when the program reached its success state *and* the
     # scene agrees: the plunger is in, the cap fastened (a release after a false
     # positive would otherwise count)

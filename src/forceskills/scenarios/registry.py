@@ -72,12 +72,15 @@ class RunOptions:
     """What the user asked of a run beyond its parameters.
 
     ``progress(sim_t, total_t, state)`` is called a few times per simulated
-    second; ``video``/``viewer`` are honoured by scenarios with a renderer
-    (the MuJoCo ones) and refused with a clear error by the others."""
+    second; ``video``/``viewer``/``snapshots`` ((simulated time s, PNG path)
+    pairs: one frame of the overview camera each) are honoured by scenarios
+    with a renderer (the MuJoCo ones) and refused with a clear error by the
+    others."""
 
     progress: Callable[[float, float, str], None] | None = None
     video: str | None = None
     viewer: bool = False
+    snapshots: tuple[tuple[float, str], ...] = ()
 
 
 RunFn = Callable[[dict[str, Any], RunOptions], "ScenarioOutcome"]
@@ -173,8 +176,9 @@ def run_scenario(name: str, params: dict[str, Any] | None = None, options: RunOp
     ``outcome_sink`` receives the raw outcome (time series for --log/--plot)."""
     sc = get_scenario(name)
     options = options or RunOptions()
-    if (options.video or options.viewer) and not sc.renders:
-        raise ConfigError(f"scenario '{name}' has no renderer: --video and --viewer need a MuJoCo scenario")
+    if (options.video or options.viewer or options.snapshots) and not sc.renders:
+        raise ConfigError(f"scenario '{name}' has no renderer: --video, --viewer and snapshots need a MuJoCo "
+                          "scenario")
     full = sc.defaults()
     for k, v in (params or {}).items():
         p = sc.param(k)
