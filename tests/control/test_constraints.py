@@ -21,23 +21,25 @@ ROBOT, TASK, Q0 = _right_arm_start()
 
 
 def _run_box(box: WorkspaceBox, targets: dict[str, float], v0: np.ndarray | None, steps: int,
-             speed: float = 0.3, priorities: bool = True) -> tuple[np.ndarray, ReactiveForceController, int]:
-    """Positions of the box's axes at every state (the final one included) and the failures."""
+             speed: float = 0.3, priorities: bool = True) -> tuple[np.ndarray, list[str], int]:
+    """Positions of the box's axes at every state (the final one included), the flagged cycles'
+    reasons with their infeasible groups, and the number of flagged cycles."""
     ctrl = ReactiveForceController(ROBOT, [TASK], constraints=[box], priorities=priorities)
     for k, val in targets.items():
         ctrl.set_command(k, AxisCommand(Mode.P, val, limits=Limits(speed, 2.0, 100.0)))
     sim = make_kinematic_cell(ctrl, Q0, v0)
     idx = [ctrl.axis(a) for a in box.axes]
-    xs, fails = [], 0
+    xs, why = [], []
     for _ in range(steps):
         q, v, mu = sim.cell.read()
         res = ctrl.step(q, v, mu)
         xs.append(ctrl.x[idx].copy())
-        fails += not res.ok
+        if not res.ok:
+            why.append(f"{res.reason.value}:{res.infeasible_group}")
         sim.cell.write(res.q_next, res.v_next)
     ctrl.evaluate_tasks(sim.plant.q, sim.plant.v)
     xs.append(ctrl.x[idx].copy())
-    return np.array(xs), ctrl, fails
+    return np.array(xs), why, len(why)
 
 
 def test_workspace_box_scenario_stops_at_the_wall() -> None:
@@ -49,25 +51,11 @@ def test_workspace_box_scenario_stops_at_the_wall() -> None:
     assert rep["controller"]["qp_failures"] == 0
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(axis=st.integers(0, 2), side=st.sampled_from([-1.0, 1.0]), wall=st.floats(0.005, 0.06),
-       past=st.floats(-0.05, 0.15), others=st.lists(st.floats(-0.05, 0.05), min_size=2, max_size=2),
-       v0=st.lists(st.floats(-0.3, 0.3), min_size=7, max_size=7), speed=st.floats(0.05, 0.4))
-def test_random_targets_and_start_states_never_cross_the_box(axis: int, side: float, wall: float, past: float,
-                                                              others: list[float], v0: list[float],
-                                                              speed: float) -> None:
-    """A wall on x, y or z on a random side at a random distance, P targets on all three
-    position axes (the walled one possibly far past the wall), a random start velocity: the
-    TCP never crosses the wall and no cycle is infeasible. Starts that are not viable for
-    the box's braking are skipped (nothing can stop those in time). The guarantee needs the
-    braking to be within what the joints can deliver while the other axes move: 0.3 m/s²
-    here (1 m/s² is beyond the right arm's capacity at some of these states, with joint 1 at
-    77 % of its speed: stage 1 is then infeasible and names the box's row; the next test).
-
-    On the paper's stage 1 (one weighted QP, ``priorities=False``): the property the invariance
-    argument is made for. With the priority levels (issue 14, the default) hypothesis found a start
-    from which the held axes steer the arm into a state without the braking capacity: the test
-    below, a known defect."""
+def _box_case(axis: int, side: float, wall: float, past: float, others: list[float], v0: list[float],
+              ) -> tuple[WorkspaceBox, dict[str, float], np.ndarray, np.ndarray, np.ndarray, bool]:
+    """A wall on x, y or z on a random side at a random distance, P targets on all three position
+    axes (the walled one possibly far past the wall), a start velocity. Returns the box, the
+    targets, the start velocity, lo, hi and whether the start is viable for the box's braking."""
     x0 = START_POSE[:3]
     lo, hi = x0 - 1.0, x0 + 1.0
     if side > 0:
@@ -84,28 +72,77 @@ def test_random_targets_and_start_states_never_cross_the_box(axis: int, side: fl
     ctrl.evaluate_tasks(Q0, v)
     xd = float(ctrl.xdot[axis])
     stop = x0[axis] + np.sign(xd) * (xd * xd / (2 * 0.25) + 0.004 * abs(xd))
-    assume(lo[axis] < stop < hi[axis])  # else not viable from the start
-    xs, _, fails = _run_box(box, tgt, v, 300, speed, priorities=False)
-    assert fails == 0
+    return box, tgt, v, lo, hi, bool(lo[axis] < stop < hi[axis])
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(axis=st.integers(0, 2), side=st.sampled_from([-1.0, 1.0]), wall=st.floats(0.005, 0.06),
+       past=st.floats(-0.05, 0.15), others=st.lists(st.floats(-0.05, 0.05), min_size=2, max_size=2),
+       v0=st.lists(st.floats(-0.3, 0.3), min_size=7, max_size=7), speed=st.floats(0.05, 0.4),
+       priorities=st.booleans())
+def test_random_targets_and_start_states_never_cross_the_box_while_stage_1_is_feasible(
+        axis: int, side: float, wall: float, past: float, others: list[float], v0: list[float], speed: float,
+        priorities: bool) -> None:
+    """Random walls, targets and start velocities (:func:`_box_case`), with the priority levels and
+    on the paper's single stage-1 QP: while every cycle is feasible the TCP never crosses the wall
+    (the invariance guarantee). Starts that are not viable for the box's braking are skipped
+    (nothing can stop those in time). The guarantee needs the braking to be within what the joints
+    can deliver while the other axes move: 0.3 m/s² here, and even so a few starts lead the arm
+    into states where the joints cannot brake at 0.3 m/s² (a few of 600 random starts each way,
+    docs/controller.md "Workspace box"; 1 m/s² is beyond the arm at many states): those cycles are
+    infeasible, and must name the box's row with the joint limits, nothing else; the fallback then
+    brakes the joints, not the TCP, and the TCP may cross (the starts found, below)."""
+    box, tgt, v, lo, hi, viable = _box_case(axis, side, wall, past, others, v0)
+    assume(viable)
+    xs, why, fails = _run_box(box, tgt, v, 300, speed, priorities=priorities)
+    if fails:
+        assert all(w.startswith("stage1_infeasible:workspace_") and w.endswith("+joint_limits") for w in why), why
+        return
     assert np.all(xs <= hi), (xs.max(axis=0) - hi)
     assert np.all(xs >= lo), (lo - xs.min(axis=0))
 
 
-@pytest.mark.xfail(strict=True, reason="priority levels can steer into a state the box cannot brake from")
-def test_the_priority_levels_keep_the_box_from_a_start_hypothesis_found() -> None:
-    """Known defect (found by the property test above): a z wall 23.4 mm below, the wrist joints
-    5-7 starting at ±7.5 % of their speed, P targets at the wall. With the priority levels stage 1
-    is infeasible at cycle 100 (``workspace_min[tcp.z]+joint_limits``) and the TCP crosses the wall
-    by 0.29 mm; the paper's single QP from the same start: no failure, 1.3 µm short of the wall."""
-    x0 = START_POSE[:3]
-    lo, hi = x0 - 1.0, x0 + 1.0
-    lo[2] = x0[2] - 0.0234375
-    tgt = {"tcp.x": float(x0[0]), "tcp.y": float(x0[1]), "tcp.z": float(lo[2])}
-    box = WorkspaceBox([f"tcp.{c}" for c in ("x", "y", "z")], lo, hi, brake=0.3)
-    v = np.array([0.0, 0.0, 0.0, 0.0, 0.25, -0.25, -0.25]) * ROBOT.v_max * 0.3
-    xs, _, fails = _run_box(box, tgt, v, 300, 0.25)
-    assert fails == 0
-    assert np.all(xs >= lo), (lo - xs.min(axis=0))
+#: starts from which the joints cannot brake at the box's 0.3 m/s² (found by hypothesis; the
+#: crossings with the fallback brake: docs/controller.md "Workspace box")
+_STARTS_FOUND = {
+    # the priority levels: a z wall 23.4 mm below, the wrist joints 5-7 at ±7.5 % of their speed,
+    # P targets at the wall: stage 1 infeasible at cycle 100, 0.29 mm through
+    "levels_z_below": (dict(axis=2, side=-1.0, wall=0.0234375, past=0.0, others=[0.0, 0.0],
+                            v0=[0.0, 0.0, 0.0, 0.0, 0.25, -0.25, -0.25]), 0.25, True),
+    # the paper's single QP: a z wall 15.6 mm below, joint 6 at 5.6 % of its speed: 9.1 mm through
+    "paper_z_below": (dict(axis=2, side=-1.0, wall=0.015625, past=0.09375, others=[-0.03125, 0.0],
+                           v0=[0.0, 0.0, 0.0, 0.0, 0.0, 0.1875, 0.0]), 0.25, False),
+    # the priority levels: a z wall 5 mm above, a start toward it, targets away: 3.4 mm through
+    "levels_z_above": (dict(axis=2, side=1.0, wall=0.005, past=-0.03086690556142932,
+                            others=[0.048079421604940706, -0.017673155240779413],
+                            v0=[0.031, -0.007682301446596096, 0.0, 0.1949585470506522, -0.017673155240779413,
+                                -0.2896195275049696, -0.16826484526220073]), 0.3953776458513346, True),
+}
+
+
+@pytest.mark.parametrize("name", sorted(_STARTS_FOUND))
+def test_from_the_starts_found_stage_1_is_infeasible_and_names_the_box(name: str) -> None:
+    """What the starts found show (docs/controller.md "Workspace box"): the arm reaches a state
+    where the joints cannot brake the TCP at the box's 0.3 m/s² (a near-singular z row of J with
+    fast joints: J̇q̇ takes what the joint bounds leave), so stage 1 is infeasible and the failing
+    group is the box's row with the joint limits."""
+    case, speed, priorities = _STARTS_FOUND[name]
+    box, tgt, v, lo, hi, viable = _box_case(**case)  # type: ignore[arg-type]
+    assert viable
+    _, why, fails = _run_box(box, tgt, v, 300, speed, priorities=priorities)
+    assert fails > 0
+    assert all(w.startswith("stage1_infeasible:workspace_") and w.endswith("+joint_limits") for w in why), why
+
+
+@pytest.mark.xfail(strict=True, reason="the box's braking premise (within the joints' capacity) fails from these"
+                                       " starts; the fallback brakes the joints, not the TCP")
+@pytest.mark.parametrize("name", sorted(_STARTS_FOUND))
+def test_the_box_holds_from_the_starts_found(name: str) -> None:
+    """Known limit, not fixed: from these starts the TCP crosses the wall (0.29, 9.1 and 3.4 mm)."""
+    case, speed, priorities = _STARTS_FOUND[name]
+    box, tgt, v, lo, hi, _ = _box_case(**case)  # type: ignore[arg-type]
+    xs, _, _ = _run_box(box, tgt, v, 300, speed, priorities=priorities)
+    assert np.all(xs >= lo) and np.all(xs <= hi)
 
 
 def test_a_box_that_needs_more_than_the_joints_give_is_named_when_infeasible() -> None:

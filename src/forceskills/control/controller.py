@@ -260,6 +260,7 @@ class ReactiveForceController:
         self._lo = np.zeros(n)
         self._hi = np.zeros(n)
         self._eye = np.eye(n)
+        self.qp.fix_stage2_cost(self._eye)
         self._a_task = np.zeros(m)  # achieved task acceleration of the last cycle
         self._seed_v = np.zeros(m)
         self._seed_a = np.zeros(m)

@@ -41,6 +41,8 @@ class _Workspace:
     def __init__(self) -> None:
         self.model: daqp.Model | None = None
         self.shape: tuple[int, int, int] = (-1, -1, -1)
+        #: a cost matrix that never changes (stage 2's Q_u): not sent again on update
+        self.fixed_H: np.ndarray | None = None
         #: per (equality rows, inequality rows): the constraint matrix, bounds and senses, reused
         self.bufs: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
 
@@ -65,6 +67,11 @@ class _Workspace:
                 self.model = None
                 return _NAN_X(H.shape[0]), flag, 0
             self.shape = shape
+        elif self.fixed_H is H:  # stage 2's Q_u: the model keeps it (and its factorisation), ~1 µs less
+            if A.shape[0]:
+                self.model.update(f=f, A=A, bupper=bu, blower=bl)
+            else:
+                self.model.update(f=f, bupper=bu, blower=bl)
         elif A.shape[0]:  # the senses stay the model's own: its last active set warm-starts the solve
             self.model.update(H=H, f=f, A=A, bupper=bu, blower=bl)
         else:
@@ -111,7 +118,7 @@ class TwoStageQP:
         ``soft`` is a boolean per row of G; each soft row gets its own slack.
         Returns (u, ε, result)."""
         n = self.n
-        ns = int(soft.sum()) if soft.size else 0
+        ns = np.count_nonzero(soft) if soft.size else 0  # (a bool sum costs ~1 µs more per call)
         if ns == 0:  # no slacks: the problem as it stands
             r = G.shape[0]
             _, bu, bl, sense = self._ws1.buffers(n, 0, r)
@@ -142,6 +149,11 @@ class TwoStageQP:
         if not ok:
             self._ws1.reset()
         return z[:n].copy(), z[n:].copy(), QPResult(ok, flag, it)
+
+    def fix_stage2_cost(self, Qu: np.ndarray) -> None:
+        """Stage 2's Q_u never changes (the caller's promise: DAQP's setup takes no read-only array):
+        its model keeps it between updates."""
+        self._ws2.fixed_H = Qu
 
     def stage2(self, Qu: np.ndarray, gu: np.ndarray, J: np.ndarray, Ju0: np.ndarray, lo: np.ndarray,
                hi: np.ndarray, G: np.ndarray, h_eff: np.ndarray, key: int = 0) -> tuple[np.ndarray, QPResult]:
