@@ -27,3 +27,47 @@ def test_pipette_bench_splits_the_cycle_into_physics_cell_and_the_rest(monkeypat
     assert out["physics_steps"] == 4 * out["cycles"]  # 1 kHz physics under a 250 Hz controller
     assert out["real_time_factor_bound_by_physics"] > out["real_time_factor"]
     assert out["target_real_time_factor"] == 10.0
+
+
+def test_the_cycle_benchmarks_run_interleaved_in_rounds() -> None:
+    """Each benchmark warms up, then the benchmarks alternate chunk by chunk: every one gets n timed
+    cycles, in the same rounds (a burst of load falls on all alike)."""
+    from forceskills.analysis.bench import _CycleBench, run_interleaved
+
+    order: list[tuple[str, int]] = []
+
+    def make(name: str) -> _CycleBench:
+        def cycle(k: int) -> float:
+            order.append((name, k))
+            return 1e-6 * (k + 1)
+        return _CycleBench(cycle, warmup=3)
+
+    a, b = make("a"), make("b")
+    run_interleaved([a, b], 23, rounds=5)
+    assert order[:6] == [("a", 0), ("a", 1), ("a", 2), ("b", 0), ("b", 1), ("b", 2)]  # the warm-ups
+    timed = [name for name, _ in order[6:]]
+    # 23 cycles in 5 rounds: chunks of 5, 5, 5, 4, 4, alternating a, b
+    expect = sum(([n] * c for c in (5, 5, 5, 4, 4) for n in ("a", "b")), [])
+    assert timed == expect
+    assert len(a.times) == len(b.times) == 23 and a.times[0] == pytest.approx(4e-6)  # k = 3: after the warm-up
+    st = a.stats()["cycle_us"]
+    assert st["p5"] <= st["median"] <= st["max"]
+
+
+def test_run_bench_reports_the_ratios_on_medians_and_on_5th_percentiles() -> None:
+    """With mink (the ``bench`` extra): both ratios on both statistics; without it (CI's ``test``
+    extra): the cycle figures, mink's entry saying why it is missing, and no ratio."""
+    import importlib.util
+
+    from forceskills.analysis.bench import run_bench
+
+    rep = run_bench(100)
+    for arm in ("single_arm", "dual_arm"):
+        assert rep[arm]["cycles"] == 100 and rep[arm]["qp_failures"] == 0
+    if importlib.util.find_spec("mink") is None:
+        assert "skipped" in rep["mink_single_arm"] and not [k for k in rep if k.startswith("ratio_")]
+        return
+    for arm in ("single_arm", "dual_arm"):
+        for stat, suffix in (("median", ""), ("p5", "_p5")):
+            assert rep[f"ratio_{arm}_to_mink{suffix}"] == pytest.approx(
+                rep[arm]["cycle_us"][stat] / rep["mink_single_arm"]["cycle_us"][stat])

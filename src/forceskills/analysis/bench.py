@@ -9,7 +9,11 @@
 * ``mink_single_arm``: ``mink.solve_ik`` with one frame task, configuration
   and velocity limits, on the same right-arm model (the YuMi MJCF with the
   left arm and the fingers removed), in the same run;
-* ``ratio_dual_arm_to_mink``: dual-arm median over mink median;
+* ``ratio_dual_arm_to_mink``: dual-arm median over mink median (and
+  ``ratio_single_arm_to_mink``; ``..._p5``: the same on the 5th percentiles, the
+  figure least moved by this machine's noise). The three benchmarks run
+  interleaved, in ``ROUNDS`` rounds of ``n / ROUNDS`` cycles each, so a burst of
+  load on the machine falls on all three alike, not on one;
 * ``pipette``: the real-time factor of a full ``pipette`` run on the MuJoCo
   cell (target: 10), with the wall time per control cycle split into MuJoCo's
   physics steps, the cell's own Python (servo loop, observer, estimator) and
@@ -31,22 +35,71 @@ import numpy as np
 
 from forceskills.scenarios.registry import cycle_stats
 
+#: the cycle benchmarks run interleaved in this many rounds
+ROUNDS = 10
 
-def _timed(n: int, warmup: int, body: Callable[[], None]) -> dict[str, Any]:
-    for _ in range(warmup):
-        body()
-    times = np.empty(n)
+
+class _CycleBench:
+    """One benchmark's cycles, run in chunks (:func:`run_interleaved`): ``cycle(k)`` runs cycle k and
+    returns the duration of its timed part (s); ``failed()`` is True when its last cycle failed."""
+
+    def __init__(self, cycle: Callable[[int], float], warmup: int = 200) -> None:
+        self.cycle = cycle
+        self.warmup = warmup
+        self.k = 0
+        self.times: list[float] = []
+
+    def warm(self) -> None:
+        for _ in range(self.warmup):
+            self.cycle(self.k)
+            self.k += 1
+
+    def run(self, n: int) -> None:
+        for _ in range(n):
+            self.times.append(self.cycle(self.k))
+            self.k += 1
+
+    def stats(self) -> dict[str, Any]:
+        times = np.asarray(self.times)
+        st = cycle_stats(times)
+        st["p5"] = float(np.percentile(times, 5) * 1e6)
+        return {"cycle_us": st, "cycles": int(times.size)}
+
+
+def run_interleaved(benches: list[_CycleBench], n: int, rounds: int = ROUNDS) -> None:
+    """``n`` timed cycles of each benchmark, alternating in ``rounds`` chunks, the collector off."""
+    for b in benches:
+        b.warm()
+    chunk = [n // rounds + (1 if r < n % rounds else 0) for r in range(rounds)]
     gc_was = gc.isenabled()
     gc.disable()
     try:
-        for k in range(n):
-            t0 = time.perf_counter()
-            body()
-            times[k] = time.perf_counter() - t0
+        for c in chunk:
+            for b in benches:
+                b.run(c)
     finally:
         if gc_was:
             gc.enable()
-    return {"cycle_us": cycle_stats(times), "cycles": n}
+
+
+def _controller_bench(cell: Any, ctrl: Any, before: Callable[[int], None] | None = None
+                      ) -> tuple[_CycleBench, list[int]]:
+    """A controller benchmark on a kinematic cell: only ``ctrl.step`` is timed (the plant's read and
+    write are not). Returns the benchmark and a one-element failure counter."""
+    fails = [0]
+
+    def cycle(k: int) -> float:
+        if before is not None:
+            before(k)
+        q, v, mu = cell.read()
+        t0 = time.perf_counter()
+        res = ctrl.step(q, v, mu)
+        dt = time.perf_counter() - t0
+        fails[0] += not res.ok
+        cell.write(res.q_next, res.v_next)
+        return dt
+
+    return _CycleBench(cycle), fails
 
 
 def single_arm_setup() -> tuple[Any, Any, Any]:
@@ -68,40 +121,25 @@ def single_arm_setup() -> tuple[Any, Any, Any]:
     return robot, ctrl, cell
 
 
-def bench_single_arm(n: int) -> dict[str, Any]:
+def single_arm_bench() -> tuple[_CycleBench, Callable[[], dict[str, Any]]]:
+    """The single-arm cycle benchmark and the function that reports it."""
     robot, ctrl, cell = single_arm_setup()
     # time only the controller (its task evaluation included): read/write of the kinematic plant are outside
-    out = _timed_controller(cell, ctrl, n)
-    out["joints"], out["task_variables"], out["force_bounds"] = robot.nq, ctrl.m, 1
-    return out
+    bench, fails = _controller_bench(cell, ctrl)
+
+    def report() -> dict[str, Any]:
+        out = bench.stats()
+        out["qp_failures"] = fails[0]
+        out["joints"], out["task_variables"], out["force_bounds"] = robot.nq, ctrl.m, 1
+        return out
+
+    return bench, report
 
 
-def _timed_controller(cell: Any, ctrl: Any, n: int, warmup: int = 200,
-                      before: Callable[[int], None] | None = None) -> dict[str, Any]:
-    for k in range(warmup):
-        if before is not None:
-            before(k)
-        q, v, mu = cell.read()
-        res = ctrl.step(q, v, mu)
-        cell.write(res.q_next, res.v_next)
-    times = np.empty(n)
-    fails = 0
-    gc_was = gc.isenabled()
-    gc.disable()
-    try:
-        for k in range(n):
-            if before is not None:
-                before(warmup + k)
-            q, v, mu = cell.read()
-            t0 = time.perf_counter()
-            res = ctrl.step(q, v, mu)
-            times[k] = time.perf_counter() - t0
-            fails += not res.ok
-            cell.write(res.q_next, res.v_next)
-    finally:
-        if gc_was:
-            gc.enable()
-    return {"cycle_us": cycle_stats(times), "cycles": n, "qp_failures": fails}
+def bench_single_arm(n: int) -> dict[str, Any]:
+    bench, report = single_arm_bench()
+    run_interleaved([bench], n)
+    return report()
 
 
 def dual_arm_setup(ts: float | None = None) -> tuple[Any, Any, Any]:
@@ -130,7 +168,8 @@ def dual_arm_setup(ts: float | None = None) -> tuple[Any, Any, Any]:
     return robot, ctrl, cell
 
 
-def bench_dual_arm(n: int) -> dict[str, Any]:
+def dual_arm_bench() -> tuple[_CycleBench, Callable[[], dict[str, Any]]]:
+    """The dual-arm cycle benchmark and the function that reports it."""
     from forceskills.control import AxisCommand, Mode
     from forceskills.tasks.pose import COMPONENTS
 
@@ -145,9 +184,21 @@ def bench_dual_arm(n: int) -> dict[str, Any]:
                 off = s * (0.03 if i < 3 else 0.1)
                 ctrl.set_command(f"rel.{c}", AxisCommand(Mode.P, float(x0[i] + off)))
 
-    out = _timed_controller(cell, ctrl, n, before=before)
-    out["joints"], out["task_variables"] = robot.nq, ctrl.m
-    return out
+    bench, fails = _controller_bench(cell, ctrl, before)
+
+    def report() -> dict[str, Any]:
+        out = bench.stats()
+        out["qp_failures"] = fails[0]
+        out["joints"], out["task_variables"] = robot.nq, ctrl.m
+        return out
+
+    return bench, report
+
+
+def bench_dual_arm(n: int) -> dict[str, Any]:
+    bench, report = dual_arm_bench()
+    run_interleaved([bench], n)
+    return report()
 
 
 def right_arm_mjcf_model() -> Any:
@@ -165,11 +216,12 @@ def right_arm_mjcf_model() -> Any:
     return spec.compile()
 
 
-def bench_mink(n: int) -> dict[str, Any]:
+def mink_bench() -> tuple[_CycleBench, Callable[[], dict[str, Any]]] | None:
+    """mink's single-arm IK benchmark and the function that reports it (None without mink)."""
     try:
         import mink
     except ImportError:
-        return {"skipped": "mink is not installed (pip install 'forceskills[bench]')"}
+        return None
     model = right_arm_mjcf_model()
     cfg = mink.Configuration(model)
     q0 = np.array([1.59687074, 0.08307337, -2.4816213, 0.5296906, -0.0581884, 0.02593536, -0.28135367])
@@ -180,51 +232,76 @@ def bench_mink(n: int) -> dict[str, Any]:
     vmax = {model.joint(i).name: 3.0 for i in range(model.njnt)}
     limits = [mink.ConfigurationLimit(model), mink.VelocityLimit(model, vmax)]
     dt = 0.004
-    k = [0]
 
-    def body() -> None:
-        if k[0] % 500 == 0:  # move the target like the dual-arm benchmark does
-            s = 0.03 if (k[0] // 500) % 2 == 0 else -0.03
+    def cycle(k: int) -> float:
+        t0 = time.perf_counter()
+        if k % 500 == 0:  # move the target like the dual-arm benchmark does
+            s = 0.03 if (k // 500) % 2 == 0 else -0.03
             task.set_target(T0.multiply(mink.SE3.from_translation(np.array([s, s, s]))))
-        k[0] += 1
         vel = mink.solve_ik(cfg, [task], dt, solver="daqp", limits=limits)
         cfg.integrate_inplace(vel, dt)
+        return time.perf_counter() - t0
 
-    out = _timed(n, 200, body)
-    out["joints"] = int(model.nq)
-    return out
+    bench = _CycleBench(cycle)
+
+    def report() -> dict[str, Any]:
+        out = bench.stats()
+        out["joints"] = int(model.nq)
+        return out
+
+    return bench, report
+
+
+_NO_MINK = {"skipped": "mink is not installed (pip install 'forceskills[bench]')"}
+
+
+def bench_mink(n: int) -> dict[str, Any]:
+    made = mink_bench()
+    if made is None:
+        return dict(_NO_MINK)
+    bench, report = made
+    run_interleaved([bench], n)
+    return report()
 
 
 def run_bench(n: int = 5000) -> dict[str, Any]:
     report: dict[str, Any] = {"machine": {"python": platform.python_version(), "processor": platform.machine()}}
-    print(f"benchmarking {n} cycles each...", flush=True)
-    report["single_arm"] = bench_single_arm(n)
-    print("  single_arm done", flush=True)
-    report["dual_arm"] = bench_dual_arm(n)
-    print("  dual_arm done", flush=True)
-    report["mink_single_arm"] = bench_mink(n)
-    print("  mink_single_arm done", flush=True)
-    if "cycle_us" in report["mink_single_arm"]:
-        mink = report["mink_single_arm"]["cycle_us"]["median"]
-        report["ratio_dual_arm_to_mink"] = report["dual_arm"]["cycle_us"]["median"] / mink
-        report["ratio_single_arm_to_mink"] = report["single_arm"]["cycle_us"]["median"] / mink
+    print(f"benchmarking {n} cycles each (single arm, dual arm, mink; interleaved in {ROUNDS} rounds)...",
+          flush=True)
+    made = [("single_arm", single_arm_bench()), ("dual_arm", dual_arm_bench())]
+    m = mink_bench()
+    if m is not None:
+        made.append(("mink_single_arm", m))
+    run_interleaved([b for _, (b, _) in made], n)
+    for key, (_, rep) in made:
+        report[key] = rep()
+    if m is None:
+        report["mink_single_arm"] = dict(_NO_MINK)
+    else:
+        for stat, suffix in (("median", ""), ("p5", "_p5")):
+            mink = report["mink_single_arm"]["cycle_us"][stat]
+            for arm in ("dual_arm", "single_arm"):
+                report[f"ratio_{arm}_to_mink{suffix}"] = report[arm]["cycle_us"][stat] / mink
     return report
 
 
 def _print(report: dict[str, Any]) -> None:
-    print(f"{'':<18} {'median':>9} {'p99':>9} {'p99.9':>9} {'max':>9}   (us per cycle)")
+    print(f"{'':<18} {'p5':>9} {'median':>9} {'p99':>9} {'p99.9':>9} {'max':>9}   (us per cycle)")
     for key in ("single_arm", "dual_arm", "mink_single_arm"):
         r = report.get(key, {})
         if "cycle_us" not in r:
             print(f"{key:<18} {r.get('skipped', 'n/a')}")
             continue
         c = r["cycle_us"]
-        print(f"{key:<18} {c['median']:9.1f} {c['p99']:9.1f} {c['p999']:9.1f} {c['max']:9.1f}")
+        print(f"{key:<18} {c.get('p5', math.nan):9.1f} {c['median']:9.1f} {c['p99']:9.1f} {c['p999']:9.1f} "
+              f"{c['max']:9.1f}")
     for arm in ("dual_arm", "single_arm"):
         key = f"ratio_{arm}_to_mink"
         if key in report:
             ratio = report[key]
-            print(f"ratio {arm} / mink median: {ratio:.2f} (target < 1.0: {'met' if ratio < 1 else 'NOT met'})")
+            p5 = report.get(key + "_p5", math.nan)
+            print(f"ratio {arm} / mink median: {ratio:.2f} (target < 1.0: {'met' if ratio < 1 else 'NOT met'}); "
+                  f"on the 5th percentiles {p5:.2f}")
     loop = report.get("loop_1khz")
     if loop:
         for case in ("idle", "loaded"):

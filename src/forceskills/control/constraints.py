@@ -75,6 +75,7 @@ class RowBlock:
         self.rho = np.zeros(capacity)
         self.labels: list[str] = []
         self.count = 0
+        self._views: tuple[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] | None = None
 
     def clear(self) -> None:
         self.count = 0
@@ -92,8 +93,13 @@ class RowBlock:
         return r
 
     def views(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(G, h, soft, ρ) of the rows added since :meth:`clear` (views, made again only when the
+        count changes)."""
         k = self.count
-        return self.G[:k], self.h[:k], self.soft[:k], self.rho[:k]
+        v = self._views
+        if v is None or v[0] != k:
+            v = self._views = (k, (self.G[:k], self.h[:k], self.soft[:k], self.rho[:k]))
+        return v[1]
 
 
 @runtime_checkable

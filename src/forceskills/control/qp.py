@@ -40,7 +40,10 @@ class _Workspace:
 
     def __init__(self) -> None:
         self.model: daqp.Model | None = None
-        self.shape: tuple[int, int, int] = (-1, -1, -1)
+        #: the model's problem shape: variables, rows, the row layout's key
+        self._nv, self._nr, self._key = -1, -1, -1
+        #: this workspace's result, filled by every solve (read it before the next solve on it)
+        self.result = QPResult(False, 0, 0)
         #: a cost matrix that never changes (stage 2's Q_u): not sent again on update
         self.fixed_H: np.ndarray | None = None
         #: per (equality rows, inequality rows): the constraint matrix, bounds and senses, reused
@@ -58,15 +61,15 @@ class _Workspace:
 
     def solve(self, H: np.ndarray, f: np.ndarray, A: np.ndarray, bu: np.ndarray, bl: np.ndarray,
               sense: np.ndarray, key: int) -> tuple[np.ndarray, int, int]:
-        shape = (H.shape[0], A.shape[0], key)
-        if self.model is None or shape != self.shape:
+        nv, nr = H.shape[0], A.shape[0]
+        if self.model is None or nv != self._nv or nr != self._nr or key != self._key:
             self.model = daqp.Model()
             flag = self.model.setup(H, f, A, bu, bl, sense)
             flag = int(flag[0] if isinstance(flag, tuple) else flag)
             if flag < 0:  # e.g. a cost that is not positive definite: no model to solve (never raises)
                 self.model = None
                 return _NAN_X(H.shape[0]), flag, 0
-            self.shape = shape
+            self._nv, self._nr, self._key = nv, nr, key
         elif self.fixed_H is H:  # stage 2's Q_u: the model keeps it (and its factorisation), ~1 µs less
             if A.shape[0]:
                 self.model.update(f=f, A=A, bupper=bu, blower=bl)
@@ -81,7 +84,12 @@ class _Workspace:
         except RuntimeError:  # the model lost its set-up: solve afresh next time
             self.model = None
             return _NAN_X(H.shape[0]), -100, 0
-        return np.asarray(x), int(exitflag), int(info["iterations"])
+        return x, int(exitflag), int(info["iterations"])
+
+    def set_result(self, ok: bool, exitflag: int, iterations: int) -> QPResult:
+        r = self.result
+        r.ok, r.exitflag, r.iterations = ok, exitflag, iterations
+        return r
 
     def reset(self) -> None:
         self.model = None
@@ -125,11 +133,12 @@ class TwoStageQP:
             bu[:n] = hi
             bu[n:] = h
             bl[:n] = lo
-            z, flag, it = self._ws1.solve(H, f, G, bu, bl, sense, key)
+            ws = self._ws1
+            z, flag, it = ws.solve(H, f, G, bu, bl, sense, key)
             ok = flag in EXIT_OK and all_finite(z)
             if not ok:
-                self._ws1.reset()
-            return z, _EMPTY, QPResult(ok, flag, it)
+                ws.reset()
+            return z, _EMPTY, ws.set_result(ok, flag, it)
         nz = n + ns
         Hz = np.zeros((nz, nz))
         Hz[:n, :n] = H
@@ -189,4 +198,4 @@ class TwoStageQP:
         ok = flag in EXIT_OK and all_finite(u)
         if not ok:
             ws.reset()
-        return u, QPResult(ok, flag, it)
+        return u, ws.set_result(ok, flag, it)
