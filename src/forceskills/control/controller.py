@@ -278,7 +278,6 @@ class ReactiveForceController:
         self.constraints: list[Constraint] = [self.force_bounds]
         self._rows = RowBlock(n, self.force_bounds.max_rows)
         self._cost = TrackingCost(m, n)
-        self._H_diag = self._H.reshape(-1)[:: n + 1]  # a view of H's diagonal
         self._any_angular = bool(self._angular.any())
         self._finite = np.zeros(m, dtype=bool)
         self._wa = np.zeros(m)
@@ -491,8 +490,6 @@ class ReactiveForceController:
         tracking_terms(self.x, self.xdot, self.dJdq, ts, self._x_ref, self._v_ref, self._angular, self._qp_w,
                        self._qv_w, self._qpv_w, self._gp_w, self._gv_w, self._a_p, self._a_v, self._c_p,
                        self._c_v, cost.w, cost.r)
-        cost_products(self.J, cost.w, cost.r, self.regularization, self._H, self._f)
-        H = self._H
         # 5. constraint rows: force bounds (37)-(38) and any added constraint
         for con in self.constraints:
             con.write(cs, self._lo, self._hi, rows)
@@ -500,6 +497,8 @@ class ReactiveForceController:
         labels = rows.labels
         key = hash(tuple(labels)) & 0xFFFF
         if not self.priorities or len(self._levels_present) <= 1:  # one level: the paper's stage 1 as it stands
+            H = self._H  # (8) over every axis; the levels build their own
+            cost_products(self.J, cost.w, cost.r, self.regularization, H, self._f)
             u0, eps, r1 = self.qp.stage1(H, self._f, self._lo, self._hi, G, h, soft, rho, key)
             res.qp_iterations = r1.iterations
         else:  # strict priorities: a lexicographic sequence of small QPs
