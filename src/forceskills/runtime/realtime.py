@@ -118,13 +118,19 @@ class RealtimeSection:
         return f"SCHED_FIFO {priority}"
 
 
+#: the last part of a wait spent spinning: on this 2-vCPU VM (1 kHz loop, one CPU burner, pinned,
+#: SCHED_FIFO) 0.5 ms brought the wake-up's lateness p99 from 54 µs (0.2 ms) to 1-3 µs and the
+#: cycle's p99.9 from 0.9-1.1 ms to 0.56-0.77 ms (docs/realtime.md)
+SPIN_S = 5e-4
+
+
 class PeriodicClock:
     """Periods of ``period_s`` on ``time.perf_counter``: :meth:`wait` sleeps to the next one (the
     last ``spin_s`` spinning, for a wake-up within microseconds) and returns how late the period
     starts; a period the loop has already passed is counted in ``missed`` and skipped, so a late
     cycle does not make the next ones late too."""
 
-    def __init__(self, period_s: float, spin_s: float = 2e-4) -> None:
+    def __init__(self, period_s: float, spin_s: float = SPIN_S) -> None:
         if not period_s > 0:
             raise ConfigError(f"period_s must be positive, got {period_s}")
         self.period = float(period_s)
