@@ -41,6 +41,7 @@ import numpy as np
 
 from forceskills.errors import ConfigError
 from forceskills.hal import Health, Measurement
+from forceskills.sim import servo_kernels as _k
 from forceskills.sim.noise import with_noise
 
 
@@ -157,7 +158,6 @@ class MujocoArmPlant:
         self._half_s0sq = 0.5 * self._s0 * self._s0
         self._qr = np.zeros((N, n))
         self._vr = np.zeros((N, n))
-        self._tmpN = np.zeros((N, n))
         #: the previous reference (the double-integrator path starts there)
         self.q_ref = np.zeros(n)
         self.v_ref = np.zeros(n)
@@ -168,19 +168,11 @@ class MujocoArmPlant:
         self._a_nv = np.zeros(m.nv)
         self._Ma_nv = np.zeros(m.nv)
         self._tff = np.zeros(n)
-        self._tff2 = np.zeros(n)
-        self._ebuf = np.zeros(n)
+        #: per physics step: the torque it applied; the velocity at each step's start and at the end
         self._TS = np.zeros((N, n))
         self._VS = np.zeros((N + 1, n))
-        #: per physics step: views of the reference, the motor command, and where the applied torque
-        #: and the velocity after the step go (made once: indexing makes a new view every time)
-        self._step_rows = [(self._qr[j], self._base[j], self._TS[j], self._VS[j + 1]) for j in range(N)]
-        self._TS_abs = np.zeros((N, n))
-        self._TS_sat = np.zeros((N, n), dtype=bool)
         self._sat = self.tau_max * (1.0 - 1e-9)
         self._sat_corr = np.zeros(n)
-        self._tau_sum = np.zeros(n)
-        self._tmp = np.zeros(n)
         self._tau_meas = np.zeros(n)
         self._have_tau = False
         self._q_meas = np.zeros(n)
@@ -188,6 +180,10 @@ class MujocoArmPlant:
         self._nbuf = np.zeros(n)
         self._ctrl_servo = d.ctrl[self._servo]
         self._ctrl_ff = d.ctrl[self._ff]
+        # MjData's own (fixed) buffers, fetched once: every attribute access makes a new view
+        self._ctrl, self._qpos, self._qvel = d.ctrl, d.qpos, d.qvel
+        self._qfrc_act, self._qfrc_bias, self._qfrc_gravcomp = d.qfrc_actuator, d.qfrc_bias, d.qfrc_gravcomp
+        self._hermite = self.path is ReferencePath.HERMITE_FROM_MEASURED
         self.measurement = Measurement(q=self._q_meas, v=self._v_meas, tau=self._tau_meas, time=0.0,
                                        health=Health())
         self.time = 0.0
@@ -234,87 +230,49 @@ class MujocoArmPlant:
         """Servo to (q_ref, q̇_ref) over one period (``substeps`` physics steps)."""
         t0 = _time.perf_counter()
         m, d = self.model, self.data
-        dadr, kd = self.dadr, self.kd
-        qr_all, vr_all, a_ff = self._qr, self._vr, self._aff
+        dadr, qadr = self.dadr, self.qadr
+        qr_all, vr_all, a_ff, anv = self._qr, self._vr, self._aff, self._a_nv
+        qpos, qvel, qfrc = self._qpos, self._qvel, self._qfrc_act
         VS = self._VS
-        if self.path is ReferencePath.HERMITE_FROM_MEASURED:
+        if self._hermite:
             # a cubic Hermite segment from the joint state the servo measures now (its own
             # encoders) to (q_ref, q̇_ref); when the controller integrated (34) from the same
             # state this is exactly its double-integrator path, and a_ff its constant u
             Q = self._Q
-            d.qpos.take(self.qadr, out=Q[0])
-            d.qvel.take(dadr, out=Q[1])
-            Q[2] = q_ref
-            Q[3] = v_ref
+            _k.gather_state(qpos, qvel, qadr, dadr, q_ref, v_ref, Q)
             np.matmul(self._hp, Q, out=qr_all)
             np.matmul(self._hv, Q, out=vr_all)
-            np.subtract(v_ref, Q[1], out=a_ff)
-            a_ff /= self.period
-            VS[0] = Q[1]  # q̇ at the period's start
+            _k.hermite_terms(Q[1], v_ref, self.period, dadr, a_ff, anv, VS)  # VS[0]: q̇ at the period's start
         else:
             # q_ref(s) = q_k + q̇_k s + ½ a s², q̇_ref(s) = q̇_k + a s, from the previous reference
-            q0, v0 = self.q_ref, self.v_ref
-            np.subtract(v_ref, v0, out=a_ff)
-            a_ff /= self.period
-            tmp = self._tmpN
-            np.multiply(self._s0, v0, out=qr_all)
-            np.multiply(self._half_s0sq, a_ff, out=tmp)
-            qr_all += tmp
-            qr_all += q0
-            np.multiply(self._s1, a_ff, out=vr_all)
-            vr_all += v0
-            d.qvel.take(dadr, out=VS[0])
+            _k.double_integrator_terms(self.q_ref, self.v_ref, v_ref, self.period, self._s0, self._half_s0sq,
+                                       self._s1, qvel, dadr, a_ff, anv, qr_all, vr_all, VS)
         # motor command per step: Kd q̇_ref + [M(q) a_ff + C(q, q̇) q̇ + friction(q̇_ref)] + Ki∫e;
         # the model terms from the plant's own model, evaluated once per period
-        base = self._base
-        np.multiply(vr_all, kd, out=base)  # Kd q̇_ref, (N, n)
-        if self.gains.feedforward:
-            anv, mav = self._a_nv, self._Ma_nv
-            anv[dadr] = a_ff
-            mujoco.mj_mulM(m, d, mav, anv)
-            tff = self._tff
-            d.qfrc_bias.take(dadr, out=tff)
-            t2 = self._tff2
-            d.qfrc_gravcomp.take(dadr, out=t2)
-            tff -= t2
-            mav.take(dadr, out=t2)
-            tff += t2
-            base += tff
-            if self._friction_ff:
-                fr = self._fric
+        ff = self.gains.feedforward
+        fr = self._fric
+        if ff:
+            mujoco.mj_mulM(m, d, self._Ma_nv, anv)
+            if self._friction_ff:  # the smoothed Coulomb term's tanh(q̇_ref / 0.01), NumPy's
                 np.divide(vr_all, 0.01, out=fr)
                 np.tanh(fr, out=fr)
-                fr *= self._fl
-                base += fr
-                np.multiply(vr_all, self._damp, out=fr)
-                base += fr
+        _k.motor_base(vr_all, self.kd, ff, self._qfrc_bias, self._qfrc_gravcomp, self._Ma_nv, dadr,
+                      self._friction_ff, fr, self._fl, self._damp, self._tff, self._base)
         hooks = self.hooks
         for h in hooks:
             h.begin_period()
         dt = self._dt
-        qvel, qfrc, qpos = d.qvel, d.qfrc_actuator, d.qpos
-        ctrl_servo, ctrl_ff = self._ctrl_servo, self._ctrl_ff
-        ki_on, qadr, kidt, integ, e = self._ki_on, self.qadr, self._kidt, self._integral, self._ebuf
-        nilim, ilim = self._nilim, self._ilim
-        step = mujoco.mj_step
-        for qr, base_j, tau_j, v_next in self._step_rows:
-            if ki_on:  # integral action, clamped (anti-windup)
-                qpos.take(qadr, out=e)
-                np.subtract(qr, e, out=e)
-                e *= kidt
-                integ += e
-                np.maximum(integ, nilim, out=integ)
-                np.minimum(integ, ilim, out=integ)
-                ctrl_servo[:] = qr
-                np.add(base_j, integ, out=ctrl_ff)
-            else:
-                ctrl_servo[:] = qr
-                ctrl_ff[:] = base_j
+        ctrl, servo0, ff0 = self._ctrl, self._servo.start, self._ff.start
+        ki_on, kidt, integ = self._ki_on, self._kidt, self._integral
+        nilim, ilim, base = self._nilim, self._ilim, self._base
+        TS = self._TS
+        command, after, step = _k.servo_command, _k.after_step, mujoco.mj_step
+        for j in range(self.substeps):
+            command(j, ki_on, qpos, qadr, qr_all, base, kidt, integ, nilim, ilim, ctrl, servo0, ff0)
             for h in hooks:
                 h.before_step(dt)
             step(m, d)
-            qfrc.take(dadr, out=tau_j)
-            qvel.take(dadr, out=v_next)
+            after(j, qfrc, qvel, dadr, TS, VS)
             for h in hooks:
                 h.after_step()
         self._measure_torque()
@@ -331,30 +289,7 @@ class MujocoArmPlant:
         the new velocity, τ_n = f(q̇_n) − Kd (q̇_{n+1} − q̇_n); summed over the period the
         correction telescopes to −Kd (q̇_end − q̇_start) (a joint clamped at its torque limit has
         no implicit damping term on that step)."""
-        N, kd = self.substeps, self.kd
-        TS, VS = self._TS, self._VS
-        tau_sum, tmp = self._tau_sum, self._tmp
-        tau_sum[:] = TS[0]
-        for j in range(1, N):
-            tau_sum += TS[j]
-        np.abs(TS, out=self._TS_abs)
-        np.greater_equal(self._TS_abs, self._sat, out=self._TS_sat)
-        if np.count_nonzero(self._TS_sat):
-            self._sat_corr[:] = 0.0
-            for j in range(N):
-                sat = self._TS_sat[j]
-                if sat.any():
-                    np.subtract(VS[j], VS[j + 1], out=tmp)
-                    self._sat_corr -= np.where(sat, kd * tmp, 0.0)
-            np.subtract(VS[N], VS[0], out=tmp)
-            tmp *= kd
-            tau_sum -= tmp
-            tau_sum += self._sat_corr
-        else:
-            np.subtract(VS[N], VS[0], out=tmp)
-            tmp *= kd
-            tau_sum -= tmp
-        np.divide(tau_sum, N, out=self._tau_meas)
+        _k.mean_torque(self._TS, self._VS, self.kd, self._sat, self._sat_corr, self._tau_meas)
         self._have_tau = True
 
     def close(self) -> None:
