@@ -134,3 +134,33 @@ def test_mean_torque_bit_identical(seed: int, saturated: int) -> None:
     out, corr = np.zeros(n), np.zeros(n)
     k.mean_torque(TS, VS, kd, sat, corr, out)
     assert _same(out, _mean_torque_reference(TS, VS, kd, sat))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.booleans(), st.integers(0, 7))
+def test_truth_kernels_bit_identical(seed: int, xf_any: bool, nf: int) -> None:
+    rng, a = _setup(seed)
+    n, nv, adr = 7, 12, a["adr"]
+    sums = [rng.normal(size=nv) for _ in range(3)] + [rng.normal(size=n)]
+    xfrc = np.zeros((5, 6))
+    if xf_any:
+        xfrc[rng.integers(5), rng.integers(6)] = rng.normal()
+    assert k.truth_begin(*sums, xfrc) == bool(np.count_nonzero(xfrc))
+    assert all(not s.any() for s in sums)
+    qc_sum, internal_sum, qx_sum, fr_sum = (rng.normal(size=nv), rng.normal(size=nv), rng.normal(size=nv),
+                                            rng.normal(size=n))
+    qc, efc = rng.normal(size=nv), rng.normal(size=20)
+    qc_ref, fr_ref = qc_sum + qc, fr_sum.copy()
+    fr_ref[:nf] += efc[3:3 + nf]
+    k.truth_accumulate(qc, qc_sum, efc, 3, nf, fr_sum)
+    assert _same(qc_sum, qc_ref) and _same(fr_sum, fr_ref)
+    qa, tau = rng.normal(size=nv), np.zeros(n)
+    k.truth_end(qc_sum, internal_sum, xf_any, qx_sum, adr, fr_sum, 4, qa, tau)
+    internal = np.subtract(qc_sum, internal_sum)
+    if xf_any:
+        internal += qx_sum
+    ref = internal[adr]
+    ref -= fr_sum
+    ref /= 4
+    ref += qa[adr]
+    assert _same(tau, ref)

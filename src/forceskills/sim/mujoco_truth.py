@@ -22,6 +22,7 @@ from typing import Sequence
 import mujoco
 import numpy as np
 
+from forceskills.sim import servo_kernels as _k
 from forceskills.sim.joint_limit_forces import add_joint_limit_forces
 
 _FRICTION_DOF = int(mujoco.mjtConstraint.mjCNSTR_FRICTION_DOF)
@@ -44,14 +45,13 @@ class ConstraintTorqueTruth:
         self._qc_sum = np.zeros(m.nv)
         self._internal_sum = np.zeros(m.nv)
         self._qx_sum = np.zeros(m.nv)
-        self._internal = np.zeros(m.nv)
+        self._xfrc, self._qfrc_applied = data.xfrc_applied, data.qfrc_applied  # MjData's own buffers
         self._tendon_friction = bool(m.ntendon) and bool(np.any(m.tendon_frictionloss > 0))
         # when exactly the arm joints have friction loss (in dof order), the friction
         # rows of an awake arm are the arm joints' in the order of the controller
         self._arm_friction_rows = (not self._tendon_friction and bool(np.all(np.diff(self.dadr) > 0))
                                    and set(np.flatnonzero(m.dof_frictionloss > 0)) == set(self.dadr.tolist()))
         self._fr_arm_sum = np.zeros(self.n)
-        self._qa = np.zeros(self.n)
         self._xf_any = False
         #: the mean τ_ext on the arm joints over the last period (N·m)
         self.tau_ext = np.zeros(self.n)
@@ -61,12 +61,7 @@ class ConstraintTorqueTruth:
     def begin_period(self) -> None:
         if not self.enabled:
             return
-        self._qc_sum[:] = 0.0
-        self._internal_sum[:] = 0.0
-        self._fr_arm_sum[:] = 0.0
-        self._xf_any = bool(np.count_nonzero(self.data.xfrc_applied))
-        if self._xf_any:
-            self._qx_sum[:] = 0.0
+        self._xf_any = _k.truth_begin(self._qc_sum, self._internal_sum, self._qx_sum, self._fr_arm_sum, self._xfrc)
 
     def before_step(self, dt: float) -> None:
         return None
@@ -79,19 +74,17 @@ class ConstraintTorqueTruth:
         if not self.enabled:
             return
         d = self.data
-        self._qc_sum += self._qc
         nf = d.nf
-        if nf:
+        arm_rows = nf == self.n and self._arm_friction_rows
+        _k.truth_accumulate(self._qc, self._qc_sum, d.efc_force, d.ne, nf if arm_rows else 0, self._fr_arm_sum)
+        if nf and not arm_rows:
             ne = d.ne
-            if nf == self.n and self._arm_friction_rows:
-                self._fr_arm_sum += d.efc_force[ne:ne + nf]
-            else:
-                ids = d.efc_id[ne:ne + nf]
-                f = d.efc_force[ne:ne + nf]
-                if self._tendon_friction:
-                    sel = d.efc_type[ne:ne + nf] == _FRICTION_DOF
-                    ids, f = ids[sel], f[sel]
-                self._internal_sum[ids] += f  # one row per dof: no repeated index
+            ids = d.efc_id[ne:ne + nf]
+            f = d.efc_force[ne:ne + nf]
+            if self._tendon_friction:
+                sel = d.efc_type[ne:ne + nf] == _FRICTION_DOF
+                ids, f = ids[sel], f[sel]
+            self._internal_sum[ids] += f  # one row per dof: no repeated index
         if d.nl:
             add_joint_limit_forces(self.model, d, self._internal_sum)
         if self._xf_any:
@@ -110,16 +103,8 @@ class ConstraintTorqueTruth:
         plus the applied ones (``qfrc_applied`` is constant over the period)."""
         if not self.enabled:
             return
-        d = self.data
-        internal = self._internal
-        np.subtract(self._qc_sum, self._internal_sum, out=internal)
-        if self._xf_any:
-            internal += self._qx_sum
-        internal.take(self.dadr, out=self.tau_ext)
-        self.tau_ext -= self._fr_arm_sum
-        self.tau_ext /= self.substeps
-        d.qfrc_applied.take(self.dadr, out=self._qa)
-        self.tau_ext += self._qa
+        _k.truth_end(self._qc_sum, self._internal_sum, self._xf_any, self._qx_sum, self.dadr, self._fr_arm_sum,
+                     self.substeps, self._qfrc_applied, self.tau_ext)
         self.version += 1
 
 

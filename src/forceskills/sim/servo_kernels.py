@@ -150,3 +150,45 @@ def mean_torque(TS: np.ndarray, VS: np.ndarray, kd: np.ndarray, sat: np.ndarray,
             sat_corr[i] = c
             s += c
         out[i] = s / N
+
+
+# ---------------------------------------------------------------- the truth's accumulation (sim/mujoco_truth.py)
+@njit(cache=True, nogil=True)
+def truth_begin(qc_sum: np.ndarray, internal_sum: np.ndarray, qx_sum: np.ndarray, fr_sum: np.ndarray,
+                xfrc_applied: np.ndarray) -> bool:  # pragma: no cover - compiled
+    """A period starts: the sums zeroed; True when a test force is applied (``xfrc_applied`` ≠ 0)."""
+    qc_sum[:] = 0.0
+    internal_sum[:] = 0.0
+    qx_sum[:] = 0.0
+    fr_sum[:] = 0.0
+    for b in range(xfrc_applied.shape[0]):
+        for k in range(6):
+            if xfrc_applied[b, k] != 0.0:
+                return True
+    return False
+
+
+@njit(cache=True, nogil=True)
+def truth_accumulate(qc: np.ndarray, qc_sum: np.ndarray, efc_force: np.ndarray, start: int, count: int,
+                     fr_sum: np.ndarray) -> None:  # pragma: no cover - compiled
+    """After a step: qc_sum += qfrc_constraint; fr_sum[:count] += efc_force[start:start + count]."""
+    for i in range(qc.shape[0]):
+        qc_sum[i] += qc[i]
+    for i in range(count):
+        fr_sum[i] += efc_force[start + i]
+
+
+@njit(cache=True, nogil=True)
+def truth_end(qc_sum: np.ndarray, internal_sum: np.ndarray, xf_any: bool, qx_sum: np.ndarray, dadr: np.ndarray,
+              fr_sum: np.ndarray, substeps: int, qfrc_applied: np.ndarray,
+              tau_ext: np.ndarray) -> None:  # pragma: no cover - compiled
+    """τ_ext = ((qc_sum − internal_sum [+ qx_sum])[dadr] − fr_sum) / substeps + qfrc_applied[dadr]."""
+    for i in range(dadr.shape[0]):
+        j = dadr[i]
+        x = qc_sum[j] - internal_sum[j]
+        if xf_any:
+            x += qx_sum[j]
+        x -= fr_sum[i]
+        x /= substeps
+        x += qfrc_applied[j]
+        tau_ext[i] = x
