@@ -35,6 +35,7 @@ from enum import Enum
 import numpy as np
 
 from forceskills.errors import ConfigError
+from forceskills.runtime import safety_kernels as _k
 
 
 class FaultKind(str, Enum):
@@ -102,6 +103,7 @@ class MeasurementCheck:
         self._b = np.zeros(n)
         self._c = np.zeros(n)
         self._bad = np.zeros(n, dtype=bool)
+        self._no_tau = np.zeros(0)
         #: what the last bad sample was (joint, what, value), for the failure message
         self.problem = ""
 
@@ -111,6 +113,16 @@ class MeasurementCheck:
 
     def check(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray | None) -> bool:
         """True when (q, q̇, τ) is plausible; else False and :attr:`problem` says why."""
+        if _k.measurement_ok(q, v, self._no_tau if tau is None else tau, tau is not None, self.lo, self.hi,
+                             self.v_hi, self.v_cons, self._q_prev, self._v_prev, self._have_prev, self.ts):
+            self._q_prev[:] = q
+            self._v_prev[:] = v
+            self._have_prev = True
+            return True
+        return self._check_reference(q, v, tau)
+
+    def _check_reference(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray | None) -> bool:
+        """:meth:`check` in NumPy: the verdict and, for a bad sample, what was wrong."""
         if not np.isfinite(q).all():
             return self._fail(q, ~np.isfinite(q), "q")
         if not np.isfinite(v).all():
@@ -171,6 +183,15 @@ class WrenchCheck:
         self._have_prev = False
 
     def check(self, mu: np.ndarray) -> bool:
+        """True when µ is plausible; else False and :attr:`problem` says why."""
+        if _k.wrench_ok(mu, self.mag, self.jump, self._prev, self._have_prev):
+            self._prev[:] = mu
+            self._have_prev = True
+            return True
+        return self._check_reference(mu)
+
+    def _check_reference(self, mu: np.ndarray) -> bool:
+        """:meth:`check` in NumPy: the verdict and, for an implausible µ, what was wrong."""
         bad = self._bad
         np.isfinite(mu, out=bad)
         if not bad.all():
@@ -216,6 +237,13 @@ class CommandCheck:
 
     def check(self, q_next: np.ndarray, v_next: np.ndarray, q_from: np.ndarray, v_from: np.ndarray) -> bool:
         """True when the command may be sent (the state it leaves from is (q_from, q̇_from))."""
+        if _k.command_ok(q_next, v_next, q_from, v_from, self.q_min, self.q_max, self.q_tol, self.v_hi, self.dv_hi):
+            return True
+        return self._check_reference(q_next, v_next, q_from, v_from)
+
+    def _check_reference(self, q_next: np.ndarray, v_next: np.ndarray, q_from: np.ndarray,
+                         v_from: np.ndarray) -> bool:
+        """:meth:`check` in NumPy: the verdict and, for a command that fails, what was wrong."""
         if not (np.isfinite(q_next).all() and np.isfinite(v_next).all()):
             self.problem = "non-finite"
             return False
