@@ -48,6 +48,7 @@ import numpy as np
 import pinocchio as pin
 
 from forceskills.errors import ConfigError
+from forceskills.estimation import observer_kernels as _k
 from forceskills.robots.model import RobotModel
 
 
@@ -174,7 +175,7 @@ class MomentumObserver:
         self._beta_prev = np.zeros(n)
         self._tau_hat = np.zeros(n)
         self._tf = np.zeros(n)
-        self._tmp = np.zeros(n)
+        self._tanh_v = np.zeros(n)
         self._lam = np.ones(n)
         self._one_minus_lam = np.zeros(n)
         self._lam_dt = math.nan
@@ -186,14 +187,17 @@ class MomentumObserver:
         """p = (M + A) q̇ and β = Cᵀq̇ − g − τ_f at (q, q̇)."""
         M = pin.crba(self._model, self._data, q)  # symmetric (Pinocchio ≥ 3)
         np.matmul(M, v, out=p_out)
-        np.multiply(self.armature, v, out=self._tmp)
-        p_out += self._tmp
         C = pin.computeCoriolisMatrix(self._model, self._data, q, v)
         np.matmul(C.T, v, out=beta_out)
-        beta_out -= pin.computeGeneralizedGravity(self._model, self._data, q)
-        if self.friction is not None:
-            self.friction.torque(v, self._tf)
-            beta_out -= self._tf
+        g = pin.computeGeneralizedGravity(self._model, self._data, q)
+        fm = self.friction
+        if fm is None:
+            _k.model_terms(p_out, self.armature, v, beta_out, g, False, self._tf, self._tf, self._tf, self._tf)
+            return
+        tv = self._tanh_v  # the smoothed sign of FrictionModel.torque, NumPy's tanh
+        np.divide(v, fm.v_eps, out=tv)
+        np.tanh(tv, out=tv)
+        _k.model_terms(p_out, self.armature, v, beta_out, g, True, fm.coulomb, tv, fm.viscous, self._tf)
 
     def reset(self, q: np.ndarray, v: np.ndarray) -> None:
         """Start (or restart) the observer at (q, q̇): r = 0, p(0) = M q̇."""
@@ -244,19 +248,10 @@ class MomentumObserver:
         self._p, self._p_prev = self._p_prev, self._p
         self._beta, self._beta_prev = self._beta_prev, self._beta
         self._evaluate(q, v, self._p, self._beta)
-        th = self._tau_hat
-        # τ̂_ext = Δp/Δt − τ̄ − ½(β_k + β_{k+1})
-        np.subtract(self._p, self._p_prev, out=th)
-        th /= dt
-        th -= tau
-        np.add(self._beta, self._beta_prev, out=self._tmp)
-        self._tmp *= 0.5
-        th -= self._tmp
         self._set_lambda(dt)
-        # r ← λ r + (1 − λ) τ̂_ext
-        th -= self.r
-        th *= self._one_minus_lam
-        self.r += th
+        # τ̂_ext = Δp/Δt − τ̄ − ½(β_k + β_{k+1}); r ← λ r + (1 − λ) τ̂_ext
+        _k.residual_step(self._p, self._p_prev, float(dt), tau, self._beta, self._beta_prev, self._one_minus_lam,
+                         self.r, self._tau_hat)
         self.time += dt
         if self.r_ext is not self.r:
             self.friction.dead_zone(self.r, v, self.r_ext)  # type: ignore[union-attr]
