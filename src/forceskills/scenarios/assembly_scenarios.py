@@ -373,10 +373,14 @@ def _cap_lock(world: Any) -> dict[str, Any] | None:
 def _insertion_depth_mm(world: Any) -> tuple[float, float] | None:
     """How deep the plunger's tip sits in the body and how far off its axis (mm), from the scene."""
     try:
-        b, pl = world.part_pose("body"), world.part_pose("plunger")
+        offset = getattr(world, "part_offset", None)
+        if offset is not None:  # the simulated world: straight from the scene's state
+            d = offset("plunger", "body")
+        else:
+            b, pl = world.part_pose("body"), world.part_pose("plunger")
+            d = b.rotation.T @ (pl.translation - b.translation)
     except (KeyError, AttributeError):
         return None
-    d = b.rotation.T @ (pl.translation - b.translation)
     return float(-d[2] * 1000.0), float(np.hypot(d[0], d[1]) * 1000.0)
 
 

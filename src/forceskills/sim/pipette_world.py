@@ -51,6 +51,7 @@ class PipetteWorld:
         self._spring_q = m.joint("cap_spring").qposadr[0] if has_cap else -1
         self._spring_k = float(m.jnt_stiffness[m.joint("cap_spring").id]) if has_cap else 0.0
         self._pose_data = robot.model.createData()  # the controller's view, on its own workspace
+        self._Rt, self._dp, self._offset = np.zeros((3, 3)), np.zeros(3), np.zeros(3)
         self._grasp_yaw_plan: float | None = None
         self._look_yaw: float | None = None
         self._cap_in_tcp: float | None = None  # γ: cap yaw relative to the grasping TCP (look and move)
@@ -70,6 +71,16 @@ class PipetteWorld:
         R = d.xmat[self._part_body["cap"]].reshape(3, 3).T @ d.xmat[self._part_body["body"]].reshape(3, 3)
         a = math.atan2(R[1, 0], R[0, 0])
         return math.degrees((a + 0.5 * math.pi) % math.pi - 0.5 * math.pi)
+
+    def part_offset(self, part: str, base: str) -> np.ndarray:
+        """True position of ``part``'s origin in ``base``'s body frame (m; the world's own array: copy
+        to keep): ``part_pose(base).rotation.T @ (part_pose(part).translation − part_pose(base).translation)``
+        to the bit (the same product on the same C-ordered Rᵀ), without the two poses."""
+        d, pb = self.data, self._part_body
+        b = pb[base]
+        np.copyto(self._Rt, d.xmat[b].reshape(3, 3).T)
+        np.subtract(d.xpos[pb[part]], d.xpos[b], out=self._dp)
+        return np.matmul(self._Rt, self._dp, out=self._offset)
 
     def part_pose(self, part: str) -> pin.SE3:
         """True world pose of a part (body frame of ``pipette_scene``)."""
