@@ -71,6 +71,7 @@ class WrenchEstimator:
             csel = slice(int(cols[0]), int(cols[-1]) + 1) if np.all(np.diff(cols) == 1) else cols
             self._blocks.append(_Block(rsel, csel, k, cols.size))
         self.m, self.n = m, n
+        self._last = self._blocks[-1] if self._blocks else None
         self.damping = float(damping)
         self.mu = np.full(m, np.nan)
         self._res = np.zeros(n)
@@ -115,9 +116,12 @@ class WrenchEstimator:
         mu[:] = np.nan
         res = self._res
         res[:] = r
+        last = self._last
         for b in self._blocks:
             np.matmul(b.P, res[b.cols], out=b.mu)
             mu[b.rows] = b.mu
+            if b is last:  # no later block reads the residual
+                break
             # remove this block's share from every joint's residual
             np.matmul(J[b.rows].T, b.mu, out=self._share)
             res -= self._share
