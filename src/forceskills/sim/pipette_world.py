@@ -52,6 +52,7 @@ class PipetteWorld:
         self._spring_k = float(m.jnt_stiffness[m.joint("cap_spring").id]) if has_cap else 0.0
         self._pose_data = robot.model.createData()  # the controller's view, on its own workspace
         self._Rt, self._dp, self._offset = np.zeros((3, 3)), np.zeros(3), np.zeros(3)
+        self._xmat, self._xpos = self.data.xmat, self.data.xpos  # MjData's own (fixed) buffers
         self._grasp_yaw_plan: float | None = None
         self._look_yaw: float | None = None
         self._cap_in_tcp: float | None = None  # γ: cap yaw relative to the grasping TCP (look and move)
@@ -76,10 +77,10 @@ class PipetteWorld:
         """True position of ``part``'s origin in ``base``'s body frame (m; the world's own array: copy
         to keep): ``part_pose(base).rotation.T @ (part_pose(part).translation − part_pose(base).translation)``
         to the bit (the same product on the same C-ordered Rᵀ), without the two poses."""
-        d, pb = self.data, self._part_body
+        pb, xpos = self._part_body, self._xpos
         b = pb[base]
-        np.copyto(self._Rt, d.xmat[b].reshape(3, 3).T)
-        np.subtract(d.xpos[pb[part]], d.xpos[b], out=self._dp)
+        np.copyto(self._Rt, self._xmat[b].reshape(3, 3).T)
+        np.subtract(xpos[pb[part]], xpos[b], out=self._dp)
         return np.matmul(self._Rt, self._dp, out=self._offset)
 
     def part_pose(self, part: str) -> pin.SE3:
