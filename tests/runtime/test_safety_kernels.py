@@ -74,3 +74,15 @@ def test_command_verdicts_agree(seed: int) -> None:
     v_next = _spoil(rng, v_from + dv, 5.0)
     q_next = _spoil(rng, q_from + TS * v_next, 0.2)
     assert c.check(q_next, v_next, q_from, v_from) == c._check_reference(q_next, v_next, q_from, v_from)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_feedback_deviation_agrees(seed: int) -> None:
+    from forceskills.runtime.safety_kernels import deviates
+
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=N)
+    b = _spoil(rng, a + rng.normal(scale=rng.choice([0.001, 0.05]), size=N), 1.0)
+    limit = 0.02
+    assert deviates(a, b, limit) == bool(np.abs(a - b).max() > limit)

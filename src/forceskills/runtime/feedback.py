@@ -15,6 +15,8 @@ from enum import Enum
 
 import numpy as np
 
+from forceskills.runtime.safety_kernels import deviates
+
 
 class FeedbackMode(str, Enum):
     """``measured``: integrate from the measured state; ``command``: from the last command."""
@@ -40,7 +42,6 @@ class CommandFeedback:
         self.resyncs = 0
         self._q: np.ndarray | None = None
         self._v: np.ndarray | None = None
-        self._d: np.ndarray | None = None
         self._v_meas: np.ndarray | None = None
 
     @property
@@ -52,11 +53,8 @@ class CommandFeedback:
         self._v_meas = v
         if self._q is None:
             return q, v
-        assert self._v is not None and self._d is not None
-        d = self._d
-        np.subtract(self._q, q, out=d)
-        np.abs(d, out=d)
-        if d.max() > self.resync_rad:
+        assert self._v is not None
+        if deviates(self._q, q, self.resync_rad):  # max |q_cmd − q| > resync_rad
             self._q[:] = q
             self._v[:] = v
             self.resyncs += 1
@@ -68,7 +66,6 @@ class CommandFeedback:
             return
         if self._q is None:
             self._q, self._v = np.array(q_next, dtype=float), np.array(v_next, dtype=float)
-            self._d = np.zeros_like(self._q)
         else:
             assert self._v is not None
             self._q[:] = q_next
@@ -95,4 +92,4 @@ class CommandFeedback:
 
     def reset(self) -> None:
         """Forget the command: the next cycle integrates from the measurement."""
-        self._q = self._v = self._d = None
+        self._q = self._v = None

@@ -1,4 +1,5 @@
-"""Compiled fast paths of the loop's plausibility checks (speed only, ``runtime/safety.py``).
+"""Compiled fast paths of the loop's plausibility checks (speed only, ``runtime/safety.py``) and of the
+command feedback's re-synchronisation test (``runtime/feedback.py``).
 
 Each kernel answers "is this sample (wrench, command) plausible?" in one call, with the same
 comparisons on the same floating-point values as the NumPy checks of :mod:`forceskills.runtime.safety`
@@ -96,3 +97,17 @@ def command_ok(q_next: np.ndarray, v_next: np.ndarray, q_from: np.ndarray, v_fro
         if abs(v_next[i] - v_from[i]) > dv_hi[i]:
             return False
     return True
+
+
+@njit(cache=True, nogil=True)
+def deviates(a: np.ndarray, b: np.ndarray, limit: float) -> bool:  # pragma: no cover - compiled
+    """``np.abs(a − b).max() > limit`` (a NaN makes the maximum NaN: False), the command feedback's
+    re-synchronisation test."""
+    m = 0.0
+    for i in range(a.shape[0]):
+        x = abs(a[i] - b[i])
+        if x != x:
+            return False
+        if x > m:
+            m = x
+    return a.shape[0] > 0 and m > limit
