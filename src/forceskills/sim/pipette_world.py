@@ -52,7 +52,7 @@ class PipetteWorld:
         self._spring_k = float(m.jnt_stiffness[m.joint("cap_spring").id]) if has_cap else 0.0
         self._pose_data = robot.model.createData()  # the controller's view, on its own workspace
         self._Rt, self._dp, self._offset = np.zeros((3, 3)), np.zeros(3), np.zeros(3)
-        self._xmat, self._xpos = self.data.xmat, self.data.xpos  # MjData's own (fixed) buffers
+        self._xmat, self._xpos, self._qpos = self.data.xmat, self.data.xpos, self.data.qpos  # MjData's own buffers
         self._grasp_yaw_plan: float | None = None
         self._look_yaw: float | None = None
         self._cap_in_tcp: float | None = None  # γ: cap yaw relative to the grasping TCP (look and move)
@@ -63,7 +63,7 @@ class PipetteWorld:
     # ------------------------------------------------------------ truth (evaluation only)
     def spring_force(self) -> float:
         """Force in the bayonet's spring (N, positive when the cap is pressed on the body)."""
-        return self._spring_k * float(self.data.qpos[self._spring_q])
+        return self._spring_k * float(self._qpos[self._spring_q])
 
     def cap_angle_deg(self) -> float:
         """True bayonet angle (deg): where the body's pins sit in the cap's slots,
