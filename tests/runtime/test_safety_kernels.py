@@ -60,6 +60,7 @@ def test_wrench_verdicts_agree(seed: int) -> None:
         ms = _spoil(rng, mu, 150.0)
         assert a.check(ms) == b._check_reference(ms)
         assert (a._have_prev, a.problem) == (b._have_prev, b.problem)
+        assert np.array_equal(a._prev, b._prev, equal_nan=True)
         mu = mu + rng.normal(scale=rng.choice([0.1, 20.0]), size=12)
 
 

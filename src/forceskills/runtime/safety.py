@@ -115,9 +115,7 @@ class MeasurementCheck:
         """True when (q, q̇, τ) is plausible; else False and :attr:`problem` says why."""
         if _k.measurement_ok(q, v, self._no_tau if tau is None else tau, tau is not None, self.lo, self.hi,
                              self.v_hi, self.v_cons, self._q_prev, self._v_prev, self._have_prev, self.ts):
-            self._q_prev[:] = q
-            self._v_prev[:] = v
-            self._have_prev = True
+            self._have_prev = True  # the kernel kept (q, q̇) as the previous sample
             return True
         return self._check_reference(q, v, tau)
 
@@ -185,8 +183,7 @@ class WrenchCheck:
     def check(self, mu: np.ndarray) -> bool:
         """True when µ is plausible; else False and :attr:`problem` says why."""
         if _k.wrench_ok(mu, self.mag, self.jump, self._prev, self._have_prev):
-            self._prev[:] = mu
-            self._have_prev = True
+            self._have_prev = True  # the kernel kept µ as the previous one
             return True
         return self._check_reference(mu)
 

@@ -21,7 +21,8 @@ def measurement_ok(q: np.ndarray, v: np.ndarray, tau: np.ndarray, has_tau: bool,
                    v_hi: np.ndarray, v_cons: np.ndarray, q_prev: np.ndarray, v_prev: np.ndarray, have_prev: bool,
                    ts: float) -> bool:  # pragma: no cover - compiled
     """:meth:`MeasurementCheck.check`'s verdict: q, q̇ (and τ) finite, q within [lo, hi], |q̇| ≤ v_hi,
-    and (with a previous sample) |Δq/Ts − ½(q̇ + q̇_prev)| ≤ v_cons."""
+    and (with a previous sample) |Δq/Ts − ½(q̇ + q̇_prev)| ≤ v_cons. A plausible sample becomes the
+    previous one (q_prev, v_prev)."""
     n = q.shape[0]
     for i in range(n):
         if not (math.isfinite(q[i]) and math.isfinite(v[i])):
@@ -42,13 +43,17 @@ def measurement_ok(q: np.ndarray, v: np.ndarray, tau: np.ndarray, has_tau: bool,
             b -= c
             if abs(b) > v_cons[i]:
                 return False
+    for i in range(n):
+        q_prev[i] = q[i]
+        v_prev[i] = v[i]
     return True
 
 
 @njit(cache=True, nogil=True)
 def wrench_ok(mu: np.ndarray, mag: np.ndarray, jump: np.ndarray, prev: np.ndarray,
               have_prev: bool) -> bool:  # pragma: no cover - compiled
-    """:meth:`WrenchCheck.check`'s verdict: µ finite, |µ| ≤ mag and (with a previous one) |Δµ| ≤ jump."""
+    """:meth:`WrenchCheck.check`'s verdict: µ finite, |µ| ≤ mag and (with a previous one) |Δµ| ≤ jump;
+    a plausible µ becomes the previous one."""
     m = mu.shape[0]
     for i in range(m):
         if not math.isfinite(mu[i]):
@@ -60,6 +65,8 @@ def wrench_ok(mu: np.ndarray, mag: np.ndarray, jump: np.ndarray, prev: np.ndarra
         for i in range(m):
             if abs(mu[i] - prev[i]) > jump[i]:
                 return False
+    for i in range(m):
+        prev[i] = mu[i]
     return True
 
 
