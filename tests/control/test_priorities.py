@@ -222,3 +222,47 @@ def test_priorities_cost_nothing_when_one_level_is_present() -> None:
     assert np.array_equal(out[0], out[1])
     assert math.isfinite(float(out[0].sum()))
 
+
+
+def _slide_along_a_wall(priorities: bool) -> tuple[float, float]:
+    """The YuMi right arm at the box scenarios' start, a z wall 10 mm below, z sent to the wall and
+    held there; then x sent 10 cm along the wall at 0.1 m/s. Returns how far x got in 1 s (mm) and
+    how far z stayed above the wall at least (mm)."""
+    from forceskills.control.constraints import WorkspaceBox
+    from forceskills.scenarios.cells import make_kinematic_cell
+    from forceskills.scenarios.controller_scenarios import START_POSE, _right_arm_start
+
+    robot, task, q0 = _right_arm_start()
+    ctrl = ReactiveForceController(robot, [task], priorities=priorities)
+    x0 = START_POSE[:3]
+    lo, hi = x0 - 1.0, x0 + 1.0
+    lo[2] = x0[2] - 0.01
+    ctrl.add_constraint(WorkspaceBox([f"tcp.{c}" for c in ("x", "y", "z")], lo, hi, brake=0.3))
+    lim = Limits(0.1, 2.0, 100.0)
+    ctrl.set_command("tcp.z", AxisCommand(Mode.P, float(lo[2]), limits=lim))
+    sim = make_kinematic_cell(ctrl, q0)
+    z_min = math.inf
+    for k in range(500):
+        if k == 250:
+            ctrl.set_command("tcp.x", AxisCommand(Mode.P, float(x0[0] - 0.1), limits=lim))
+        q, v, mu = sim.cell.read()
+        res = ctrl.step(q, v, mu)
+        sim.cell.write(res.q_next, res.v_next)
+        z_min = min(z_min, float(ctrl.x[2] - lo[2]))
+    return 1e3 * float(x0[0] - ctrl.x[0]), 1e3 * z_min
+
+
+def test_the_paper_s_stage_1_slides_along_a_wall() -> None:
+    """The single QP slides x along the wall (94 mm of 100 in 1 s, measured) and keeps the wall."""
+    moved, above = _slide_along_a_wall(priorities=False)
+    assert moved > 80.0 and above >= 0.0
+
+
+@pytest.mark.xfail(strict=True, reason="known defect: the priority levels stall a motion along a box wall at some "
+                                       "poses (2.7 mm of 100 in 1 s; docs/controller.md 'Priorities')")
+def test_the_priority_levels_slide_along_a_wall() -> None:
+    """Found this stop, not fixed: from this start the motion level's solution drives joints 1 and 7
+    to their acceleration bounds while the TCP barely moves (the direction split, then the stall's
+    damping, follow), so x crawls 2.7 mm in 1 s. From two of four other poses tried it slides."""
+    moved, above = _slide_along_a_wall(priorities=True)
+    assert moved > 80.0 and above >= 0.0
