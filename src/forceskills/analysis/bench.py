@@ -136,10 +136,15 @@ def single_arm_bench() -> tuple[_CycleBench, Callable[[], dict[str, Any]]]:
     return bench, report
 
 
-def bench_single_arm(n: int) -> dict[str, Any]:
-    bench, report = single_arm_bench()
+def _alone(made: tuple[_CycleBench, Callable[[], dict[str, Any]]], n: int) -> dict[str, Any]:
+    """One benchmark run on its own (n cycles after its warm-up), its report."""
+    bench, report = made
     run_interleaved([bench], n)
     return report()
+
+
+def bench_single_arm(n: int) -> dict[str, Any]:
+    return _alone(single_arm_bench(), n)
 
 
 def dual_arm_setup(ts: float | None = None) -> tuple[Any, Any, Any]:
@@ -196,9 +201,7 @@ def dual_arm_bench() -> tuple[_CycleBench, Callable[[], dict[str, Any]]]:
 
 
 def bench_dual_arm(n: int) -> dict[str, Any]:
-    bench, report = dual_arm_bench()
-    run_interleaved([bench], n)
-    return report()
+    return _alone(dual_arm_bench(), n)
 
 
 def right_arm_mjcf_model() -> Any:
@@ -257,11 +260,7 @@ _NO_MINK = {"skipped": "mink is not installed (pip install 'forceskills[bench]')
 
 def bench_mink(n: int) -> dict[str, Any]:
     made = mink_bench()
-    if made is None:
-        return dict(_NO_MINK)
-    bench, report = made
-    run_interleaved([bench], n)
-    return report()
+    return dict(_NO_MINK) if made is None else _alone(made, n)
 
 
 def run_bench(n: int = 5000) -> dict[str, Any]:
