@@ -9,7 +9,6 @@ locks are set to zero clipped into their range (its documented convention).
 from __future__ import annotations
 
 import math
-import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -17,15 +16,6 @@ import mujoco
 import numpy as np
 
 from forceskills.robots import RobotModel
-
-
-def erd(relative: str) -> Path:
-    """A file of the installed example-robot-data package."""
-    for base in sys.path:
-        p = Path(base) / "cmeel.prefix/share/example-robot-data/robots" / relative
-        if p.is_file():
-            return p
-    raise FileNotFoundError(relative)
 
 
 def mujoco_model(path: Path) -> mujoco.MjModel:

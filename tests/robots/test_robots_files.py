@@ -7,15 +7,16 @@ the file's.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-from robots_helpers import erd, fk_errors, urdf_limits
+from robots_helpers import fk_errors, urdf_limits
 
 import forceskills as fs
 from forceskills.robots.limits import DEFAULT_A_MAX
+from forceskills.robots.loader import example_robot_data
+from forceskills.robots.loader import example_robot_data as erd
 
 # file, ee frame, expected controlled joints (the chain), joints the ee choice leaves out
 ARMS = [
@@ -78,11 +79,7 @@ def test_shipped_panda_and_its_file_agree() -> None:
 
 
 def _all_erd_urdfs() -> list[Path]:
-    for base in sys.path:
-        root = Path(base) / "cmeel.prefix/share/example-robot-data/robots"
-        if root.is_dir():
-            return sorted(root.rglob("*.urdf"))
-    raise FileNotFoundError("example-robot-data")
+    return sorted(example_robot_data().rglob("*.urdf"))
 
 
 def test_every_example_robot_data_urdf_loads_or_is_refused_in_one_line() -> None:

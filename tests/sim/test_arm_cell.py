@@ -10,7 +10,6 @@ wrench is used for the assertions only.
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -20,20 +19,12 @@ import pinocchio as pin
 import pytest
 
 from forceskills.errors import ConfigError
+from forceskills.robots.loader import example_robot_data as erd
 from forceskills.robots.loader import load_robot
 from forceskills.scenarios import run_scenario
 from forceskills.scenarios.cells import make_arm_cell
 from forceskills.sim.arm_description import arm_spec
 from forceskills.sim.peg_hole import PegGeometry
-
-
-def erd(relative: str) -> Path:
-    """A file of the installed example-robot-data package."""
-    for base in sys.path:
-        p = Path(base) / "cmeel.prefix/share/example-robot-data/robots" / relative
-        if p.is_file():
-            return p
-    raise FileNotFoundError(relative)
 
 GEOMETRY = PegGeometry()
 #: the program's stop-release threshold: the free-motion estimate must stay below it

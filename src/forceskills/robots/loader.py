@@ -92,14 +92,23 @@ def _yumi_limits() -> tuple[dict[str, float], dict[str, float]]:
     return v, a
 
 
-def _panda_urdf() -> Path:
+def example_robot_data(relative: str = "") -> Path:
+    """A file (or, with ``relative`` empty, the ``robots`` directory) of the installed
+    example-robot-data package; FileNotFoundError when it is not there."""
     for base in sys.path:
-        p = Path(base) / "cmeel.prefix/share/example-robot-data/robots/panda_description/urdf/panda.urdf"
-        if p.is_file():
+        p = Path(base) / "cmeel.prefix/share/example-robot-data/robots" / relative
+        if (p.is_file() if relative else p.is_dir()):
             return p
-    raise RobotModelError(
-        "the Panda description comes from the 'example-robot-data' package, which is not installed"
-    )
+    raise FileNotFoundError(f"example-robot-data: {relative or 'robots'}")
+
+
+def _panda_urdf() -> Path:
+    try:
+        return example_robot_data("panda_description/urdf/panda.urdf")
+    except FileNotFoundError:
+        raise RobotModelError(
+            "the Panda description comes from the 'example-robot-data' package, which is not installed"
+        ) from None
 
 
 _PANDA_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
