@@ -224,45 +224,74 @@ def test_priorities_cost_nothing_when_one_level_is_present() -> None:
 
 
 
-def _slide_along_a_wall(priorities: bool) -> tuple[float, float]:
-    """The YuMi right arm at the box scenarios' start, a z wall 10 mm below, z sent to the wall and
-    held there; then x sent 10 cm along the wall at 0.1 m/s. Returns how far x got in 1 s (mm) and
-    how far z stayed above the wall at least (mm)."""
+def _slide_along_a_wall(priorities: bool, offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+                        ) -> tuple[float, float, float, bool]:
+    """The YuMi right arm at the box scenarios' start (shifted by ``offset``: dx, dy in m, dθ in rad),
+    a z wall 10 mm below, z sent to the wall and held there; then x sent 10 cm along the wall at
+    0.1 m/s. Returns how far x got in 1 s (mm), how far z stayed above the wall at least (mm), how far
+    z rose off the wall while x moved (the bend, mm) and whether the last cycle reported a stall."""
     from forceskills.control.constraints import WorkspaceBox
+    from forceskills.robots.ik import solve_task_ik
     from forceskills.scenarios.cells import make_kinematic_cell
-    from forceskills.scenarios.controller_scenarios import START_POSE, _right_arm_start
+    from forceskills.scenarios.controller_scenarios import _Q_GUESS, START_POSE
 
-    robot, task, q0 = _right_arm_start()
+    robot = load_robot("yumi", joints="right")
+    task = PoseTask(robot, "tcp_right", None, COMPONENTS, name="tcp")
+    pose = START_POSE.copy()
+    pose[0] += offset[0]
+    pose[1] += offset[1]
+    pose[4] += offset[2]
+    q0 = solve_task_ik(task, pose, _Q_GUESS)
     ctrl = ReactiveForceController(robot, [task], priorities=priorities)
-    x0 = START_POSE[:3]
+    x0 = pose[:3]
     lo, hi = x0 - 1.0, x0 + 1.0
     lo[2] = x0[2] - 0.01
     ctrl.add_constraint(WorkspaceBox([f"tcp.{c}" for c in ("x", "y", "z")], lo, hi, brake=0.3))
     lim = Limits(0.1, 2.0, 100.0)
     ctrl.set_command("tcp.z", AxisCommand(Mode.P, float(lo[2]), limits=lim))
     sim = make_kinematic_cell(ctrl, q0)
-    z_min = math.inf
+    z_min, z_at, z_max = math.inf, 0.0, -math.inf
+    stalled = False
     for k in range(500):
         if k == 250:
+            z_at = float(ctrl.x[2] - lo[2])
             ctrl.set_command("tcp.x", AxisCommand(Mode.P, float(x0[0] - 0.1), limits=lim))
         q, v, mu = sim.cell.read()
         res = ctrl.step(q, v, mu)
         sim.cell.write(res.q_next, res.v_next)
         z_min = min(z_min, float(ctrl.x[2] - lo[2]))
-    return 1e3 * float(x0[0] - ctrl.x[0]), 1e3 * z_min
+        if k >= 250:
+            z_max = max(z_max, float(ctrl.x[2] - lo[2]))
+        stalled = res.stalled
+    return 1e3 * float(x0[0] - ctrl.x[0]), 1e3 * z_min, 1e3 * (z_max - z_at), stalled
 
 
 def test_the_paper_s_stage_1_slides_along_a_wall() -> None:
-    """The single QP slides x along the wall (94 mm of 100 in 1 s, measured) and keeps the wall."""
-    moved, above = _slide_along_a_wall(priorities=False)
+    """The single QP slides x along the wall (94.7 mm of 100 in 1 s, measured) and keeps the wall;
+    from this start it bends off the wall by 2.6 mm on the way (the wrist singularity, below)."""
+    moved, above, bend, _ = _slide_along_a_wall(priorities=False)
     assert moved > 80.0 and above >= 0.0
+    assert bend > 1.0
 
 
-@pytest.mark.xfail(strict=True, reason="known defect: the priority levels stall a motion along a box wall at some "
-                                       "poses (2.7 mm of 100 in 1 s; docs/controller.md 'Priorities')")
-def test_the_priority_levels_slide_along_a_wall() -> None:
-    """Found this stop, not fixed: from this start the motion level's solution drives joints 1 and 7
-    to their acceleration bounds while the TCP barely moves (the direction split, then the stall's
-    damping, follow), so x crawls 2.7 mm in 1 s. From two of four other poses tried it slides."""
-    moved, above = _slide_along_a_wall(priorities=True)
+@pytest.mark.parametrize("offset", [(0.0, 0.0, 0.4), (0.05, -0.05, 0.3), (0.05, 0.0, 0.0)])
+def test_the_priority_levels_slide_along_a_wall(offset: tuple[float, float, float]) -> None:
+    """Found last stop: from these starts (away from the wrist singularity) the levels crawled x 2.0,
+    2.0 and 66 mm in 1 s, the single QP 96 mm. The straight line of the split motion level started
+    where z's approach had started, 10 mm above the wall, so it ran into the wall and the wall held
+    the motion along it. The line now restarts for the whole group at x's command (96.1 mm)."""
+    moved, above, bend, _ = _slide_along_a_wall(priorities=True, offset=offset)
     assert moved > 80.0 and above >= 0.0
+    assert bend < 0.01
+
+
+def test_at_the_wrist_singularity_the_levels_slow_the_slide_and_do_not_bend_it() -> None:
+    """The box scenarios' start has q6 = 0.026 rad: x along the wall with the orientation held runs
+    the wrist through q6 = 0, where x with z and the orientation held needs ever faster counter-
+    rotating joints 5 and 7 (the row of x in the null space of the held rows falls from 0.013 to
+    0.003 m/rad). The levels slow the motion along its line and report the stall (the issue's
+    "slowed along their own direction, not bent"); the single QP gets through by bending z 2.6 mm
+    off the wall (docs/controller.md, "Priorities")."""
+    moved, above, bend, stalled = _slide_along_a_wall(priorities=True)
+    assert moved < 10.0 and stalled
+    assert above >= 0.0 and bend < 0.01

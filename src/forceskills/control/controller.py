@@ -208,8 +208,10 @@ class ReactiveForceController:
         self.commands: list[AxisCommand] = [AxisCommand(Mode.P, None) for _ in range(m)]
         self._applied: list[AxisCommand | None] = [None] * m
         self._target = np.zeros(m)
-        #: where each axis was when its command was applied (a P motion's straight line starts there)
+        #: where each axis was when its group's motion last got a command (a P motion's straight line
+        #: starts there: :meth:`_refresh_commands`)
         self._line_start = np.zeros(m)
+        self._command_changed = np.zeros(m, dtype=bool)
         self._velocity_mode = np.zeros(m, dtype=bool)
         self._vlim = np.zeros(m)
         self._alim = np.zeros(m)
@@ -348,19 +350,34 @@ class ReactiveForceController:
         self._any_angular_p = bool(self._angular_p.any())
 
     def _refresh_commands(self) -> None:
-        """Apply commands that changed since the last cycle; capture hold targets."""
+        """Apply commands that changed since the last cycle; capture hold targets.
+
+        A motion's straight line (:meth:`_keep_direction`) starts where the TCP is when any axis of its
+        group gets a new command: the whole group's start moves, not only the changed axis's. A line
+        kept from an older command of another axis starts where the TCP no longer is (z sent to a wall,
+        then x along it: the line from z's start runs into the wall, and the motion along it stalls;
+        docs/controller.md, "Priorities")."""
+        changed = self._command_changed
+        any_changed = False
         for i in range(self.m):
             cmd = self.commands[i]
             if cmd is not self._applied[i]:
                 self._applied[i] = cmd
                 self._apply_settings(i, cmd)
                 self._line_start[i] = self.x[i]
+                changed[i] = any_changed = True
                 if cmd.mode is Mode.P and cmd.target is None:
                     self._target[i] = self.x[i]
                 else:
                     self._target[i] = float(cmd.target)  # type: ignore[arg-type]
         if self._levels_dirty:
             self._update_levels()
+        if not any_changed:
+            return
+        for g in self._motion_groups:
+            if changed[g].any():
+                self._line_start[g] = self.x[g]
+        changed[:] = False
 
     def _update_levels(self) -> None:
         """The levels present, their rows and masks, and the motion level's groups (on a change only)."""
