@@ -266,6 +266,67 @@ def _slide_along_a_wall(priorities: bool, offset: tuple[float, float, float] = (
     return 1e3 * float(x0[0] - ctrl.x[0]), 1e3 * z_min, 1e3 * (z_max - z_at), stalled
 
 
+#: two random starts of ``tools/wall_slide.py 200 1`` (pose, axis sent 10 cm, sign): from 19 y ran
+#: back 78 mm at up to 0.53 m/s with z held; from 33 the held x drifted 27 mm with z at the wall
+_RUN_AWAY_STARTS = {
+    19: ([0.41978935706830817, -0.23713267876828306, 0.15, 3.0673357544466495, -0.04744716322952225,
+          0.16498424636196074], 1, -1.0),
+    33: ([0.362762068649607, -0.22774931340537277, 0.15, 3.1788236076496186, -0.06733853060642764,
+          0.29165620559034056], 1, 1.0),
+}
+
+
+def _slide_from(pose: list[float], axis: int, sign: float, hold_z: bool) -> tuple[float, float, float]:
+    """A slide of ``tools/wall_slide.py`` (levels on): how far the motion ran back from its start, how
+    far the held horizontal axis drifted and how far z rose off the wall (mm)."""
+    from forceskills.control.constraints import WorkspaceBox
+    from forceskills.robots.ik import solve_task_ik
+    from forceskills.scenarios.cells import make_kinematic_cell
+    from forceskills.scenarios.controller_scenarios import _Q_GUESS
+
+    robot = load_robot("yumi", joints="right")
+    task = PoseTask(robot, "tcp_right", None, COMPONENTS, name="tcp")
+    q0 = solve_task_ik(task, np.array(pose), _Q_GUESS)
+    ctrl = ReactiveForceController(robot, [task])
+    x0 = np.array(pose[:3])
+    lo, hi = x0 - 1.0, x0 + 1.0
+    lo[2] = x0[2] - 0.01
+    ctrl.add_constraint(WorkspaceBox([f"tcp.{c}" for c in ("x", "y", "z")], lo, hi, brake=0.3))
+    lim = Limits(0.1, 2.0, 100.0)
+    ctrl.set_command("tcp.z", AxisCommand(Mode.P, float(lo[2]), limits=lim))
+    sim = make_kinematic_cell(ctrl, q0)
+    back = drift = rise = 0.0
+    start = held = z_at = 0.0
+    for k in range(500):
+        if k == 250:
+            start, held, z_at = float(ctrl.x[axis]), float(ctrl.x[1 - axis]), float(ctrl.x[2])
+            if hold_z:
+                ctrl.set_command("tcp.z", AxisCommand(Mode.P, None))
+            ctrl.set_command(("tcp.x", "tcp.y")[axis], AxisCommand(Mode.P, start + sign * 0.1, limits=lim))
+        q, v, mu = sim.cell.read()
+        res = ctrl.step(q, v, mu)
+        sim.cell.write(res.q_next, res.v_next)
+        if k >= 250:
+            back = max(back, -sign * (float(ctrl.x[axis]) - start))
+            drift = max(drift, abs(float(ctrl.x[1 - axis]) - held))
+            rise = max(rise, float(ctrl.x[2]) - z_at)
+    return 1e3 * back, 1e3 * drift, 1e3 * rise
+
+
+@pytest.mark.parametrize(("start", "hold_z"), [(19, True), (19, False), (33, False)])
+def test_a_saturated_motion_does_not_run_away_near_a_singular_stretch(start: int, hold_z: bool) -> None:
+    """Found this stop: the along part's damping toward u = 0 let the joints coast into a stretch
+    where they reach 2-7 rad/s for 0.1 m/s of the TCP, and the levels above could no longer be held
+    (start 19: y ran back 78 mm and z, held, rose 8 mm; start 33: the held x drifted 27 mm). With the
+    damping toward the joints' rest (``ALONG_REST_DAMPING``) neither happens (measured: 0.0 mm back,
+    drifts and rises of 1-7 µm)."""
+    pose, axis, sign = _RUN_AWAY_STARTS[start]
+    back, drift, rise = _slide_from(pose, axis, sign, hold_z)
+    assert back < 1.0
+    assert drift < 0.1
+    assert rise < 0.1
+
+
 def test_the_paper_s_stage_1_slides_along_a_wall() -> None:
     """The single QP slides x along the wall (94.7 mm of 100 in 1 s, measured) and keeps the wall;
     from this start it bends off the wall by 2.6 mm on the way (the wrist singularity, below)."""
@@ -285,13 +346,13 @@ def test_the_priority_levels_slide_along_a_wall(offset: tuple[float, float, floa
     assert bend < 0.01
 
 
-def test_at_the_wrist_singularity_the_levels_slow_the_slide_and_do_not_bend_it() -> None:
+def test_through_the_wrist_singularity_the_levels_slide_without_bending() -> None:
     """The box scenarios' start has q6 = 0.026 rad: x along the wall with the orientation held runs
     the wrist through q6 = 0, where x with z and the orientation held needs ever faster counter-
     rotating joints 5 and 7 (the row of x in the null space of the held rows falls from 0.013 to
-    0.003 m/rad). The levels slow the motion along its line and report the stall (the issue's
-    "slowed along their own direction, not bent"); the single QP gets through by bending z 2.6 mm
-    off the wall (docs/controller.md, "Priorities")."""
-    moved, above, bend, stalled = _slide_along_a_wall(priorities=True)
-    assert moved < 10.0 and stalled
+    0.003 m/rad). The single QP gets through by bending z 2.6 mm off the wall (test above); the
+    levels, their along part damped toward the joints' rest, get through with z within 4 µm
+    (measured: 94.3 mm; without that damping they stalled after 2.3 mm, docs/controller.md)."""
+    moved, above, bend, _ = _slide_along_a_wall(priorities=True)
+    assert moved > 80.0
     assert above >= 0.0 and bend < 0.01

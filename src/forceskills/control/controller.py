@@ -78,6 +78,14 @@ STALL_PROGRESS = 1e-4
 STALL_TIME = 0.1
 STALL_DAMPING = 0.05
 ALONG_REST_TIME = 0.02
+#: a saturated motion's part along its direction is also pulled toward the joint acceleration that
+#: stops the joints in one cycle, −q̇/Ts, with this weight times the motion's own (on
+#: ‖u + q̇/Ts‖²). Without it the damping above, toward u = 0, lets the joints coast, and near a
+#: singular stretch the motion builds up joint speeds (2-7 rad/s for 0.1 m/s of the TCP) from which
+#: the levels above cannot be held: a held axis drifted 27 mm and a motion ran back 78 mm in
+#: ``tools/wall_slide.py 200 1``; with it 0.011 mm and 14.5 mm. 5·10⁻⁶ to 2·10⁻⁵ keep ``unreachable``
+#: within its targets; at 3·10⁻⁵ the YuMi's arm no longer comes to rest there (docs/controller.md)
+ALONG_REST_DAMPING = 1e-5
 
 
 #: stage 1's result when no level ran yet, and its slacks when there are none (shared, read-only)
@@ -712,6 +720,10 @@ class ReactiveForceController:
                 lam = max(lam, wmax * STALL_DAMPING ** 2)
                 fk += (lam / ALONG_REST_TIME) * self._v_last
                 res.stalled = True
+            else:  # the joints' speed built up along d fades instead of coasting (ALONG_REST_DAMPING)
+                rest = wmax * ALONG_REST_DAMPING
+                diag += rest
+                fk += (rest / self.ts) * self._v_last
             diag += lam
             ua, ra = self.qp.level(101, Hk, fk, E[:k], e[:k], lo, hi, G, h_eff, key)
             res.qp_iterations += ra.iterations
