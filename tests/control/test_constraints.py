@@ -104,11 +104,14 @@ def test_random_targets_and_start_states_never_cross_the_box_while_stage_1_is_fe
 
 #: starts from which the joints cannot brake at the box's 0.3 m/s² (found by hypothesis; the
 #: crossings with the fallback brake: docs/controller.md "Workspace box")
+#: a start hypothesis found in issue 14's second stop (a z wall 23.4 mm below, the wrist joints 5-7
+#: at ±7.5 % of their speed, P targets at the wall): the priority levels crossed 0.29 mm, stage 1
+#: infeasible from cycle 100. Since the along part's damping toward the joints' rest
+#: (``ALONG_REST_DAMPING``, third stop) the wrist joints no longer coast into the near-singular z row
+_LEVELS_Z_BELOW = (dict(axis=2, side=-1.0, wall=0.0234375, past=0.0, others=[0.0, 0.0],
+                        v0=[0.0, 0.0, 0.0, 0.0, 0.25, -0.25, -0.25]), 0.25)
+
 _STARTS_FOUND = {
-    # the priority levels: a z wall 23.4 mm below, the wrist joints 5-7 at ±7.5 % of their speed,
-    # P targets at the wall: stage 1 infeasible at cycle 100, 0.29 mm through
-    "levels_z_below": (dict(axis=2, side=-1.0, wall=0.0234375, past=0.0, others=[0.0, 0.0],
-                            v0=[0.0, 0.0, 0.0, 0.0, 0.25, -0.25, -0.25]), 0.25, True),
     # the paper's single QP: a z wall 15.6 mm below, joint 6 at 5.6 % of its speed: 9.1 mm through
     "paper_z_below": (dict(axis=2, side=-1.0, wall=0.015625, past=0.09375, others=[-0.03125, 0.0],
                            v0=[0.0, 0.0, 0.0, 0.0, 0.0, 0.1875, 0.0]), 0.25, False),
@@ -138,10 +141,21 @@ def test_from_the_starts_found_stage_1_is_infeasible_and_names_the_box(name: str
                                        " starts; the fallback brakes the joints, not the TCP")
 @pytest.mark.parametrize("name", sorted(_STARTS_FOUND))
 def test_the_box_holds_from_the_starts_found(name: str) -> None:
-    """Known limit, not fixed: from these starts the TCP crosses the wall (0.29, 9.1 and 3.4 mm)."""
+    """Known limit, not fixed: from these starts the TCP crosses the wall (9.1 and 3.4 mm)."""
     case, speed, priorities = _STARTS_FOUND[name]
     box, tgt, v, lo, hi, _ = _box_case(**case)  # type: ignore[arg-type]
     xs, _, _ = _run_box(box, tgt, v, 300, speed, priorities=priorities)
+    assert np.all(xs >= lo) and np.all(xs <= hi)
+
+
+def test_the_levels_keep_the_box_from_the_start_they_crossed_it_from() -> None:
+    """The start of ``_LEVELS_Z_BELOW``: 0.29 mm through the wall and infeasible cycles until the
+    along part's damping toward the joints' rest; now every cycle is feasible and the box holds."""
+    case, speed = _LEVELS_Z_BELOW
+    box, tgt, v, lo, hi, viable = _box_case(**case)  # type: ignore[arg-type]
+    assert viable
+    xs, why, fails = _run_box(box, tgt, v, 300, speed, priorities=True)
+    assert fails == 0, why
     assert np.all(xs >= lo) and np.all(xs <= hi)
 
 
