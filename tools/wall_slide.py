@@ -25,15 +25,14 @@ import sys
 
 import numpy as np
 
-from forceskills.control.commands import AxisCommand, Limits, Mode
-from forceskills.control.constraints import WorkspaceBox
-from forceskills.control.controller import ReactiveForceController
 from forceskills.errors import TaskError
 from forceskills.robots import load_robot
 from forceskills.robots.ik import solve_task_ik
-from forceskills.scenarios.cells import make_kinematic_cell
 from forceskills.scenarios.controller_scenarios import _Q_GUESS, COMPONENTS, START_POSE
 from forceskills.tasks.pose import PoseTask
+
+sys.path.insert(0, "tests/control")
+from test_priorities import wall_slide  # noqa: E402  (the tests' slide: one definition of it)
 
 SLIDES_MM = 80.0
 
@@ -42,40 +41,8 @@ def slide(pose: np.ndarray, axis: int, sign: float, priorities: bool, hold_z: bo
           ) -> tuple[float, float, float, float, float, float]:
     """(moved mm, bend mm, least height above the wall mm, least |q6| rad, ran back mm, held axis's
     drift mm) of one slide."""
-    robot = load_robot("yumi", joints="right")
-    task = PoseTask(robot, "tcp_right", None, COMPONENTS, name="tcp")
-    q0 = solve_task_ik(task, pose, _Q_GUESS)
-    ctrl = ReactiveForceController(robot, [task], priorities=priorities)
-    x0 = np.array(pose[:3], dtype=float)
-    lo, hi = x0 - 1.0, x0 + 1.0
-    lo[2] = x0[2] - 0.01
-    ctrl.add_constraint(WorkspaceBox([f"tcp.{c}" for c in ("x", "y", "z")], lo, hi, brake=0.3))
-    lim = Limits(0.1, 2.0, 100.0)
-    ctrl.set_command("tcp.z", AxisCommand(Mode.P, float(lo[2]), limits=lim))
-    sim = make_kinematic_cell(ctrl, q0)
-    name = ("tcp.x", "tcp.y")[axis]
-    start = 0.0
-    z_at, z_max, z_min, q6 = 0.0, -math.inf, math.inf, math.inf
-    back, drift, held_at = 0.0, 0.0, 0.0
-    for k in range(500):
-        if k == 250:
-            start = float(ctrl.x[axis])
-            held_at = float(ctrl.x[1 - axis])
-            z_at = float(ctrl.x[2] - lo[2])
-            if hold_z:
-                ctrl.set_command("tcp.z", AxisCommand(Mode.P, None))
-            ctrl.set_command(name, AxisCommand(Mode.P, start + sign * 0.1, limits=lim))
-        q, v, mu = sim.cell.read()
-        res = ctrl.step(q, v, mu)
-        sim.cell.write(res.q_next, res.v_next)
-        if k >= 250:
-            h = float(ctrl.x[2] - lo[2])
-            z_max, z_min = max(z_max, h), min(z_min, h)
-            q6 = min(q6, abs(float(res.q_next[5])))
-            back = max(back, -sign * (float(ctrl.x[axis]) - start))
-            drift = max(drift, abs(float(ctrl.x[1 - axis]) - held_at))
-    moved = sign * (float(ctrl.x[axis]) - start)
-    return 1e3 * moved, 1e3 * max(0.0, z_max - z_at), 1e3 * z_min, q6, 1e3 * back, 1e3 * drift
+    r = wall_slide(pose, axis, sign, priorities, hold_z)
+    return r.moved, r.rise, r.above, r.q6, r.back, r.drift
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:

@@ -9,6 +9,7 @@ held axes drift, which is what shows the tests can fail.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import daqp
 import numpy as np
@@ -224,46 +225,73 @@ def test_priorities_cost_nothing_when_one_level_is_present() -> None:
 
 
 
-def _slide_along_a_wall(priorities: bool, offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
-                        ) -> tuple[float, float, float, bool]:
-    """The YuMi right arm at the box scenarios' start (shifted by ``offset``: dx, dy in m, dθ in rad),
-    a z wall 10 mm below, z sent to the wall and held there; then x sent 10 cm along the wall at
-    0.1 m/s. Returns how far x got in 1 s (mm), how far z stayed above the wall at least (mm), how far
-    z rose off the wall while x moved (the bend, mm) and whether the last cycle reported a stall."""
+class WallSlide(NamedTuple):
+    """What one slide along a wall did (mm, rad; ``tools/wall_slide.py`` prints the same)."""
+
+    moved: float  # how far the motion got along its axis in 1 s
+    above: float  # how far z stayed above the wall at least (the whole run)
+    rise: float  # how far z rose off the wall while the motion ran (a bend, or a held z's drift)
+    back: float  # how far the motion ran back from where it started
+    drift: float  # how far the held horizontal axis drifted
+    q6: float  # the least |q6| on the way (the YuMi's wrist singularity is q6 = 0)
+    stalled: bool  # the last cycle reported a stall
+
+
+def wall_slide(pose: np.ndarray, axis: int, sign: float, priorities: bool = True,
+               hold_z: bool = False) -> WallSlide:
+    """The YuMi right arm at ``pose``, a z wall 10 mm below, z sent to the wall and held there (1 s);
+    then axis ``axis`` (0: x, 1: y) sent 10 cm along the wall (direction ``sign``) at 0.1 m/s for 1 s.
+    With ``hold_z`` z is held where it is (P without a target: the held level) before the slide
+    instead of staying commanded at the wall (the motion level)."""
     from forceskills.control.constraints import WorkspaceBox
     from forceskills.robots.ik import solve_task_ik
     from forceskills.scenarios.cells import make_kinematic_cell
-    from forceskills.scenarios.controller_scenarios import _Q_GUESS, START_POSE
+    from forceskills.scenarios.controller_scenarios import _Q_GUESS
 
     robot = load_robot("yumi", joints="right")
     task = PoseTask(robot, "tcp_right", None, COMPONENTS, name="tcp")
-    pose = START_POSE.copy()
-    pose[0] += offset[0]
-    pose[1] += offset[1]
-    pose[4] += offset[2]
-    q0 = solve_task_ik(task, pose, _Q_GUESS)
+    q0 = solve_task_ik(task, np.asarray(pose, dtype=float), _Q_GUESS)
     ctrl = ReactiveForceController(robot, [task], priorities=priorities)
-    x0 = pose[:3]
+    x0 = np.array(pose[:3], dtype=float)
     lo, hi = x0 - 1.0, x0 + 1.0
     lo[2] = x0[2] - 0.01
     ctrl.add_constraint(WorkspaceBox([f"tcp.{c}" for c in ("x", "y", "z")], lo, hi, brake=0.3))
     lim = Limits(0.1, 2.0, 100.0)
     ctrl.set_command("tcp.z", AxisCommand(Mode.P, float(lo[2]), limits=lim))
     sim = make_kinematic_cell(ctrl, q0)
-    z_min, z_at, z_max = math.inf, 0.0, -math.inf
+    above, rise, back, drift, q6 = math.inf, 0.0, 0.0, 0.0, math.inf
+    start = held = z_at = 0.0
     stalled = False
     for k in range(500):
         if k == 250:
-            z_at = float(ctrl.x[2] - lo[2])
-            ctrl.set_command("tcp.x", AxisCommand(Mode.P, float(x0[0] - 0.1), limits=lim))
+            start, held, z_at = float(ctrl.x[axis]), float(ctrl.x[1 - axis]), float(ctrl.x[2])
+            if hold_z:
+                ctrl.set_command("tcp.z", AxisCommand(Mode.P, None))
+            ctrl.set_command(("tcp.x", "tcp.y")[axis], AxisCommand(Mode.P, start + sign * 0.1, limits=lim))
         q, v, mu = sim.cell.read()
         res = ctrl.step(q, v, mu)
         sim.cell.write(res.q_next, res.v_next)
-        z_min = min(z_min, float(ctrl.x[2] - lo[2]))
+        above = min(above, float(ctrl.x[2] - lo[2]))
         if k >= 250:
-            z_max = max(z_max, float(ctrl.x[2] - lo[2]))
+            back = max(back, -sign * (float(ctrl.x[axis]) - start))
+            drift = max(drift, abs(float(ctrl.x[1 - axis]) - held))
+            rise = max(rise, float(ctrl.x[2]) - z_at)
+            q6 = min(q6, abs(float(res.q_next[5])))
         stalled = res.stalled
-    return 1e3 * float(x0[0] - ctrl.x[0]), 1e3 * z_min, 1e3 * (z_max - z_at), stalled
+    moved = sign * (float(ctrl.x[axis]) - start)
+    return WallSlide(1e3 * moved, 1e3 * above, 1e3 * rise, 1e3 * back, 1e3 * drift, q6, stalled)
+
+
+def _slide_along_a_wall(priorities: bool, offset: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> WallSlide:
+    """:func:`wall_slide` of x toward −x from the box scenarios' start shifted by ``offset`` (dx, dy in
+    m, dθ in rad)."""
+    from forceskills.scenarios.controller_scenarios import START_POSE
+
+    pose = START_POSE.copy()
+    pose[0] += offset[0]
+    pose[1] += offset[1]
+    pose[4] += offset[2]
+    return wall_slide(pose, 0, -1.0, priorities)
 
 
 #: two random starts of ``tools/wall_slide.py 200 1`` (pose, axis sent 10 cm, sign): from 19 y ran
@@ -276,43 +304,6 @@ _RUN_AWAY_STARTS = {
 }
 
 
-def _slide_from(pose: list[float], axis: int, sign: float, hold_z: bool) -> tuple[float, float, float]:
-    """A slide of ``tools/wall_slide.py`` (levels on): how far the motion ran back from its start, how
-    far the held horizontal axis drifted and how far z rose off the wall (mm)."""
-    from forceskills.control.constraints import WorkspaceBox
-    from forceskills.robots.ik import solve_task_ik
-    from forceskills.scenarios.cells import make_kinematic_cell
-    from forceskills.scenarios.controller_scenarios import _Q_GUESS
-
-    robot = load_robot("yumi", joints="right")
-    task = PoseTask(robot, "tcp_right", None, COMPONENTS, name="tcp")
-    q0 = solve_task_ik(task, np.array(pose), _Q_GUESS)
-    ctrl = ReactiveForceController(robot, [task])
-    x0 = np.array(pose[:3])
-    lo, hi = x0 - 1.0, x0 + 1.0
-    lo[2] = x0[2] - 0.01
-    ctrl.add_constraint(WorkspaceBox([f"tcp.{c}" for c in ("x", "y", "z")], lo, hi, brake=0.3))
-    lim = Limits(0.1, 2.0, 100.0)
-    ctrl.set_command("tcp.z", AxisCommand(Mode.P, float(lo[2]), limits=lim))
-    sim = make_kinematic_cell(ctrl, q0)
-    back = drift = rise = 0.0
-    start = held = z_at = 0.0
-    for k in range(500):
-        if k == 250:
-            start, held, z_at = float(ctrl.x[axis]), float(ctrl.x[1 - axis]), float(ctrl.x[2])
-            if hold_z:
-                ctrl.set_command("tcp.z", AxisCommand(Mode.P, None))
-            ctrl.set_command(("tcp.x", "tcp.y")[axis], AxisCommand(Mode.P, start + sign * 0.1, limits=lim))
-        q, v, mu = sim.cell.read()
-        res = ctrl.step(q, v, mu)
-        sim.cell.write(res.q_next, res.v_next)
-        if k >= 250:
-            back = max(back, -sign * (float(ctrl.x[axis]) - start))
-            drift = max(drift, abs(float(ctrl.x[1 - axis]) - held))
-            rise = max(rise, float(ctrl.x[2]) - z_at)
-    return 1e3 * back, 1e3 * drift, 1e3 * rise
-
-
 @pytest.mark.parametrize(("start", "hold_z"), [(19, True), (19, False), (33, False)])
 def test_a_saturated_motion_does_not_run_away_near_a_singular_stretch(start: int, hold_z: bool) -> None:
     """Found this stop: the along part's damping toward u = 0 let the joints coast into a stretch
@@ -321,18 +312,18 @@ def test_a_saturated_motion_does_not_run_away_near_a_singular_stretch(start: int
     damping toward the joints' rest (``ALONG_REST_DAMPING``) neither happens (measured: 0.0 mm back,
     drifts and rises of 1-7 µm)."""
     pose, axis, sign = _RUN_AWAY_STARTS[start]
-    back, drift, rise = _slide_from(pose, axis, sign, hold_z)
-    assert back < 1.0
-    assert drift < 0.1
-    assert rise < 0.1
+    r = wall_slide(np.array(pose), axis, sign, hold_z=hold_z)
+    assert r.back < 1.0
+    assert r.drift < 0.1
+    assert r.rise < 0.1
 
 
 def test_the_paper_s_stage_1_slides_along_a_wall() -> None:
     """The single QP slides x along the wall (94.7 mm of 100 in 1 s, measured) and keeps the wall;
     from this start it bends off the wall by 2.6 mm on the way (the wrist singularity, below)."""
-    moved, above, bend, _ = _slide_along_a_wall(priorities=False)
-    assert moved > 80.0 and above >= 0.0
-    assert bend > 1.0
+    r = _slide_along_a_wall(priorities=False)
+    assert r.moved > 80.0 and r.above >= 0.0
+    assert r.rise > 1.0
 
 
 @pytest.mark.parametrize("offset", [(0.0, 0.0, 0.4), (0.05, -0.05, 0.3), (0.05, 0.0, 0.0)])
@@ -341,9 +332,9 @@ def test_the_priority_levels_slide_along_a_wall(offset: tuple[float, float, floa
     2.0 and 66 mm in 1 s, the single QP 96 mm. The straight line of the split motion level started
     where z's approach had started, 10 mm above the wall, so it ran into the wall and the wall held
     the motion along it. The line now restarts for the whole group at x's command (96.1 mm)."""
-    moved, above, bend, _ = _slide_along_a_wall(priorities=True, offset=offset)
-    assert moved > 80.0 and above >= 0.0
-    assert bend < 0.01
+    r = _slide_along_a_wall(priorities=True, offset=offset)
+    assert r.moved > 80.0 and r.above >= 0.0
+    assert r.rise < 0.01
 
 
 def test_through_the_wrist_singularity_the_levels_slide_without_bending() -> None:
@@ -353,6 +344,6 @@ def test_through_the_wrist_singularity_the_levels_slide_without_bending() -> Non
     0.003 m/rad). The single QP gets through by bending z 2.6 mm off the wall (test above); the
     levels, their along part damped toward the joints' rest, get through with z within 4 µm
     (measured: 94.3 mm; without that damping they stalled after 2.3 mm, docs/controller.md)."""
-    moved, above, bend, _ = _slide_along_a_wall(priorities=True)
-    assert moved > 80.0
-    assert above >= 0.0 and bend < 0.01
+    r = _slide_along_a_wall(priorities=True)
+    assert r.moved > 80.0
+    assert r.above >= 0.0 and r.rise < 0.01
