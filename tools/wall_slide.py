@@ -20,39 +20,22 @@ A pose "slides" when the motion got 80 mm of the 100 in 1 s (the single QP gets
 
 from __future__ import annotations
 
-import math
 import sys
 
 import numpy as np
 
+from forceskills.analysis.campaign.stats import wilson_interval
 from forceskills.errors import TaskError
-from forceskills.robots import load_robot
-from forceskills.robots.ik import solve_task_ik
-from forceskills.scenarios.controller_scenarios import _Q_GUESS, COMPONENTS, START_POSE
-from forceskills.tasks.pose import PoseTask
+from forceskills.scenarios.controller_scenarios import START_POSE
 
 sys.path.insert(0, "tests/control")
-from test_priorities import wall_slide  # noqa: E402  (the tests' slide: one definition of it)
+from test_priorities import WallSlide, wall_slide  # noqa: E402  (the tests' slide: one definition of it)
 
 SLIDES_MM = 80.0
 
 
-def slide(pose: np.ndarray, axis: int, sign: float, priorities: bool, hold_z: bool = False
-          ) -> tuple[float, float, float, float, float, float]:
-    """(moved mm, bend mm, least height above the wall mm, least |q6| rad, ran back mm, held axis's
-    drift mm) of one slide."""
-    r = wall_slide(pose, axis, sign, priorities, hold_z)
-    return r.moved, r.rise, r.above, r.q6, r.back, r.drift
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score interval of k successes in n trials."""
-    if n == 0:
-        return 0.0, 1.0
-    p = k / n
-    c = (p + z * z / (2 * n)) / (1 + z * z / n)
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return max(0.0, c - h), min(1.0, c + h)
+def _row(r: WallSlide) -> str:
+    return f"{r.moved:6.1f} {r.rise:6.3f} {r.q6:5.3f} {r.back:6.2f} {r.drift:6.3f}"
 
 
 def main() -> int:
@@ -63,7 +46,7 @@ def main() -> int:
         return 2
     n = int(args[0])
     rng = np.random.default_rng(int(args[1]) if len(args) == 2 else 0)
-    stats: dict[bool, list[tuple[float, float, float, float, float, float]]] = {True: [], False: []}
+    stats: dict[bool, list[WallSlide]] = {True: [], False: []}
     skipped = 0
     print("pose (x y z phi theta psi)             axis  | levels: moved bend min|q6| back drift"
           " | single QP: moved bend min|q6| back drift")
@@ -74,31 +57,30 @@ def main() -> int:
         pose[5] += rng.uniform(-0.5, 0.5)
         axis = int(rng.integers(0, 2))
         sign = float(rng.choice([-1.0, 1.0]))
-        row = []
+        text = f"{np.array2string(pose, precision=3, suppress_small=True):38s}"
         try:
-            solve_task_ik(PoseTask(load_robot("yumi", joints="right"), "tcp_right", None, COMPONENTS), pose, _Q_GUESS)
+            levels = wall_slide(pose, axis, sign, True, hold_z)
         except TaskError:  # no start there: drawn, not run (the count says how many)
             skipped += 1
-            print(f"{np.array2string(pose, precision=3, suppress_small=True):38s} no IK solution: skipped")
+            print(f"{text} no IK solution: skipped")
             continue
-        for prio in (True, False):
-            r = slide(pose, axis, sign, prio, hold_z)
-            stats[prio].append(r)
-            row.append(f"{r[0]:6.1f} {r[1]:6.3f} {r[3]:5.3f} {r[4]:6.2f} {r[5]:6.3f}")
-        print(f"{np.array2string(pose, precision=3, suppress_small=True):38s} {'+-'[sign < 0]}{'xy'[axis]}"
-              f"    | {row[0]} | {row[1]}", flush=True)
+        single = wall_slide(pose, axis, sign, False, hold_z)
+        stats[True].append(levels)
+        stats[False].append(single)
+        print(f"{text} {'+-'[sign < 0]}{'xy'[axis]}    | {_row(levels)} | {_row(single)}", flush=True)
     n -= skipped
     print(f"{skipped} drawn starts without an IK solution skipped")
     for prio in (True, False):
-        s = np.array(stats[prio])
-        k = int(np.sum(s[:, 0] >= SLIDES_MM))
-        lo, hi = wilson(k, n)
-        below = int(np.sum(s[:, 2] < 0.0))
-        ran = int(np.sum(s[:, 4] > 1.0))
+        s = stats[prio]
+        moved = np.array([r.moved for r in s])
+        k = int(np.sum(moved >= SLIDES_MM))
+        lo, hi = wilson_interval(k, n)
+        below = sum(r.above < 0.0 for r in s)
+        ran = sum(r.back > 1.0 for r in s)
         print(f"{'levels   ' if prio else 'single QP'}: {k}/{n} slide (95 % CI {100 * lo:.0f}-{100 * hi:.0f} %), "
-              f"median moved {np.median(s[:, 0]):.1f} mm, largest bend {s[:, 1].max():.3f} mm, "
-              f"{ran} ran back > 1 mm (largest {s[:, 4].max():.1f} mm), largest held drift {s[:, 5].max():.3f} mm, "
-              f"below the wall {below}")
+              f"median moved {np.median(moved):.1f} mm, largest bend {max(r.rise for r in s):.3f} mm, "
+              f"{ran} ran back > 1 mm (largest {max(r.back for r in s):.1f} mm), "
+              f"largest held drift {max(r.drift for r in s):.3f} mm, below the wall {below}")
     return 0
 
 

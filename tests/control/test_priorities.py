@@ -341,9 +341,10 @@ def test_through_the_wrist_singularity_the_levels_slide_without_bending() -> Non
     """The box scenarios' start has q6 = 0.026 rad: x along the wall with the orientation held runs
     the wrist through q6 = 0, where x with z and the orientation held needs ever faster counter-
     rotating joints 5 and 7 (the row of x in the null space of the rows of y, the angles and z
-    falls from 0.013 to 0.003 m/rad). The single QP gets through by bending z 2.6 mm off the wall (test above); the
-    levels, their along part damped toward the joints' rest, get through with z within 4 µm
-    (measured: 94.3 mm; without that damping they stalled after 2.3 mm, docs/controller.md)."""
+    falls from 0.013 to 0.003 m/rad). The single QP gets through by bending z 2.6 mm off the wall
+    (test above); the levels, their along part damped toward the joints' rest, get through with z
+    within 4 µm (measured: 94.3 mm; without that damping they stalled after 2.3 mm,
+    docs/controller.md)."""
     r = _slide_along_a_wall(priorities=True)
     assert r.moved > 80.0
     assert r.above >= 0.0 and r.rise < 0.01
