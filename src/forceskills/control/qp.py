@@ -22,6 +22,8 @@ from dataclasses import dataclass
 import daqp
 import numpy as np
 
+from forceskills.control import daqp_direct
+from forceskills.control.daqp_direct import NOT_USABLE
 from forceskills.control.kernels import all_finite
 
 _INF = 1e30
@@ -40,6 +42,8 @@ class _Workspace:
 
     def __init__(self) -> None:
         self.model: daqp.Model | None = None
+        #: the same workspace on DAQP's C API (used instead of ``model`` where it is available)
+        self.direct: daqp_direct.DirectModel | None = None
         #: the model's problem shape: variables, rows, the row layout's key
         self._nv, self._nr, self._key = -1, -1, -1
         #: this workspace's result, filled by every solve (read it before the next solve on it)
@@ -61,16 +65,24 @@ class _Workspace:
 
     def solve(self, H: np.ndarray, f: np.ndarray, A: np.ndarray, bu: np.ndarray, bl: np.ndarray,
               sense: np.ndarray, key: int) -> tuple[np.ndarray, int, int]:
+        """Set up (a new shape) or update, then solve: (x, exitflag, iterations). On DAQP's C API
+        (:mod:`~forceskills.control.daqp_direct`) x is the workspace's own buffer, valid until its
+        next solve."""
         nv, nr = H.shape[0], A.shape[0]
-        if self.model is None or nv != self._nv or nr != self._nr or key != self._key:
-            self.model = daqp.Model()
-            flag = self.model.setup(H, f, A, bu, bl, sense)
-            flag = int(flag[0] if isinstance(flag, tuple) else flag)
-            if flag < 0:  # e.g. a cost that is not positive definite: no model to solve (never raises)
-                self.model = None
-                return _NAN_X(H.shape[0]), flag, 0
-            self._nv, self._nr, self._key = nv, nr, key
-        elif self.fixed_H is H:  # stage 2's Q_u: the model keeps it (and its factorisation), ~1 µs less
+        d = self.direct
+        if (d is None and self.model is None) or nv != self._nv or nr != self._nr or key != self._key:
+            return self._setup_and_solve(H, f, A, bu, bl, sense, key)
+        if d is not None:  # the same calls as daqp.Model's below, without its wrapper
+            if self.fixed_H is H:
+                flag = d.update(None, f, A if nr else None, bu, bl)
+            else:
+                flag = d.update(H, f, A if nr else None, bu, bl)
+            if flag == NOT_USABLE:  # an array it cannot point at: this cycle on daqp.Model
+                return self._setup_and_solve(H, f, A, bu, bl, sense, key)
+            exitflag, iterations = d.solve()
+            return d.x, exitflag, iterations
+        assert self.model is not None
+        if self.fixed_H is H:  # stage 2's Q_u: the model keeps it (and its factorisation), ~1 µs less
             if A.shape[0]:
                 self.model.update(f=f, A=A, bupper=bu, blower=bl)
             else:
@@ -86,16 +98,49 @@ class _Workspace:
             return _NAN_X(H.shape[0]), -100, 0
         return x, int(exitflag), int(info["iterations"])
 
+    def _setup_and_solve(self, H: np.ndarray, f: np.ndarray, A: np.ndarray, bu: np.ndarray, bl: np.ndarray,
+                         sense: np.ndarray, key: int) -> tuple[np.ndarray, int, int]:
+        """A new model for this shape (DAQP's C API when its arrays allow it), then its first solve."""
+        self.model = self.direct = None
+        self._nv = -1
+        if daqp_direct.available() and _pointable(H, f, A, bu, bl) and sense.dtype == np.int32:
+            d = daqp_direct.DirectModel()
+            flag = d.setup(H, f, A, bu, bl, sense)
+            if flag < 0:  # e.g. a cost that is not positive definite: no model to solve (never raises)
+                return _NAN_X(H.shape[0]), flag, 0
+            self.direct = d
+            self._nv, self._nr, self._key = H.shape[0], A.shape[0], key
+            exitflag, iterations = d.solve()
+            return d.x, exitflag, iterations
+        model = daqp.Model()
+        flag = model.setup(H, f, A, bu, bl, sense)
+        flag = int(flag[0] if isinstance(flag, tuple) else flag)
+        if flag < 0:
+            return _NAN_X(H.shape[0]), flag, 0
+        self.model = model
+        self._nv, self._nr, self._key = H.shape[0], A.shape[0], key
+        try:
+            x, _fval, exitflag, info = model.solve()
+        except RuntimeError:  # the model lost its set-up: solve afresh next time
+            self.model = None
+            return _NAN_X(H.shape[0]), -100, 0
+        return x, int(exitflag), int(info["iterations"])
+
     def set_result(self, ok: bool, exitflag: int, iterations: int) -> QPResult:
         r = self.result
         r.ok, r.exitflag, r.iterations = ok, exitflag, iterations
         return r
 
     def reset(self) -> None:
-        self.model = None
+        self.model = self.direct = None
 
 
 _EMPTY = np.zeros(0)
+
+
+def _pointable(*arrays: np.ndarray) -> bool:
+    """Arrays DAQP's C API can be pointed at (C-contiguous float64)."""
+    return all(a.dtype == np.float64 and a.flags.c_contiguous for a in arrays)
 
 
 def _NAN_X(n: int) -> np.ndarray:
