@@ -26,6 +26,11 @@ def test_pipette_bench_splits_the_cycle_into_physics_cell_and_the_rest(monkeypat
     assert b["physics_mj_step"] + b["cell_python"] + b["controller_executor_recorder"] == pytest.approx(b["total"])
     assert out["physics_steps"] == 4 * out["cycles"]  # 1 kHz physics under a 250 Hz controller
     assert out["real_time_factor_bound_by_physics"] > out["real_time_factor"]
+    # the split is over the control loop: the scene's set-up and the report are apart, and the loop's
+    # own factor is higher than the whole run's
+    assert out["setup_and_report_s"] > 0.0
+    assert b["total"] * out["cycles"] * 1e-6 + out["setup_and_report_s"] == pytest.approx(out["wall_time_s"])
+    assert out["real_time_factor_loop"] > out["real_time_factor"]
     assert out["target_real_time_factor"] == 10.0
 
 

@@ -15,9 +15,11 @@
   interleaved, in ``ROUNDS`` rounds of ``n / ROUNDS`` cycles each, so a burst of
   load on the machine falls on all three alike, not on one;
 * ``pipette``: the real-time factor of a full ``pipette`` run on the MuJoCo
-  cell (target: 10), with the wall time per control cycle split into MuJoCo's
-  physics steps, the cell's own Python (servo loop, observer, estimator) and
-  the rest (controller, executor, the run's recorder).
+  cell (target: 10; the scene's set-up and the report included), the control
+  loop's own factor (``real_time_factor_loop``, ``setup_and_report_s`` the rest),
+  and the loop's wall time per control cycle split into MuJoCo's physics steps,
+  the cell's own Python (servo loop, observer, estimator) and the rest
+  (controller, executor, the run's recorder).
 """
 
 from __future__ import annotations
@@ -323,8 +325,12 @@ def _print(report: dict[str, Any]) -> None:
                   f"{val['wall_time_s']:.1f} s; target >= {val['target_real_time_factor']:.0f}: "
                   f"{'met' if rtf >= val['target_real_time_factor'] else 'NOT met'})")
             b = val.get("breakdown_us_per_cycle")
+            if val.get("real_time_factor_loop"):
+                print(f"  the control loop alone: real-time factor {val['real_time_factor_loop']:.2f} (scene set-up "
+                      f"and report {val['setup_and_report_s']:.1f} s of the run)")
             if b:
-                print(f"  per control cycle ({val['cycles']} cycles): {b['total']:.0f} us = physics (mj_step x "
+                print(f"  per control cycle of the loop ({val['cycles']} cycles): {b['total']:.0f} us = physics "
+                      f"(mj_step x "
                       f"{val['physics_steps'] // max(1, val['cycles'])}) {b['physics_mj_step']:.0f} + cell Python "
                       f"{b['cell_python']:.0f} + controller/executor/recorder {b['controller_executor_recorder']:.0f};"
                       f" physics alone bounds the factor at {val['real_time_factor_bound_by_physics']:.1f}")
@@ -410,11 +416,14 @@ def bench_pipette(args: argparse.Namespace) -> dict[str, Any]:
                                "controller_cycle_us": rep["controller"]["cycle_us"]}
         if physics is not None:
             cell_wall = float(timing["cell_s"])
-            run["breakdown_us_per_cycle"] = {
+            loop = float(timing.get("run_s", wall))  # the control loop: the set-up and the report are outside
+            run["setup_and_report_s"] = wall - loop
+            run["real_time_factor_loop"] = sim / loop if loop > 0 else None
+            run["breakdown_us_per_cycle"] = {  # over the control loop
                 "physics_mj_step": 1e6 * physics / cycles,
                 "cell_python": 1e6 * (cell_wall - physics) / cycles,
-                "controller_executor_recorder": 1e6 * (wall - cell_wall) / cycles,
-                "total": 1e6 * wall / cycles,
+                "controller_executor_recorder": 1e6 * (loop - cell_wall) / cycles,
+                "total": 1e6 * loop / cycles,
             }
             run["physics_steps"] = steps
             run["mj_step_us"] = 1e6 * physics / steps if steps else None

@@ -453,14 +453,15 @@ def _snapshot(sim: Any, t: float, path: str) -> str:
     return f"snapshot at {sim.time:.2f} s: {path}"
 
 
-def _cell_timing(sim: Any) -> dict[str, Any]:
+def _cell_timing(sim: Any, run_s: float) -> dict[str, Any]:
     """Where the cell's wall time went (for ``forceskills bench``): MuJoCo's own
-    step timer and the cell's read()/write() time, both in s."""
+    step timer, the cell's read()/write() time and the program's run (its control
+    loop, ``run_s``; the scene's set-up is outside it), all in s."""
     plant = sim.plant
     if not hasattr(plant, "physics_time"):
         return {}
     physics_s, steps = plant.physics_time()
-    return {"physics_s": physics_s, "physics_steps": steps, "cell_s": float(sim.cell.wall_time)}
+    return {"physics_s": physics_s, "physics_steps": steps, "cell_s": float(sim.cell.wall_time), "run_s": run_s}
 
 
 def _viewer(sim: Any, options: RunOptions) -> tuple[Callable[[], None], Callable[[], None] | None]:
@@ -542,7 +543,7 @@ def _run(name: str, p: dict[str, Any], options: RunOptions,
         close_viewer()
     wall = time.perf_counter() - t_wall
     video_msg = finish_video()
-    timing = _cell_timing(sim)
+    timing = _cell_timing(sim, wall)
     s = rec.series()
     trace = result.trace
     metrics: dict[str, Any] = {"program": str(path), "final_state": result.final_state}
