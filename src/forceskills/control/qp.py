@@ -229,11 +229,9 @@ class TwoStageQP:
         """min ½uᵀQ_u u + g_uᵀu  s.t. J u = J u⁰ (equality rows), lo ≤ u ≤ hi, G u ≤ h_eff."""
         n, m, r = self.n, J.shape[0], G.shape[0]
         A, bu, bl, sense = ws.buffers(n, m, r)  # J u = J u⁰ as equality rows
+        A[:m] = J  # (into the workspace's own rows also without G: the solver keeps pointing at them)
         if r:
-            A[:m] = J
             A[m:] = G
-        else:
-            A = J
         bu[:n] = hi
         bu[n:n + m] = Ju0
         bu[n + m:] = h_eff
