@@ -163,6 +163,7 @@ def test_an_array_the_c_api_cannot_point_at_is_solved_on_daqp_model():
     x, flag, _ = ws.solve(s.H, s.f, s.A, s.bu, s.bl, s.sense, 0)
     assert ws.direct is not None and flag in qp.EXIT_OK
     assert ws.direct.update(None, s.f, np.asfortranarray(np.vstack([s.A, s.A]))[:3], s.bu, s.bl) == NOT_USABLE
+    assert ws.direct.update(None, np.zeros(s.n + 1), None, s.bu, s.bl) == NOT_USABLE  # another shape
     A_f = np.asfortranarray(s.A)  # the same rows, not C-contiguous
     x2, flag2, _ = ws.solve(s.H, s.f, A_f, s.bu, s.bl, s.sense, 0)
     assert ws.direct is None and ws.model is not None  # this shape now on the Model

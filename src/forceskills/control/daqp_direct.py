@@ -10,8 +10,8 @@ and with the same update masks:
 - ``daqp_solve``.
 
 It makes them through ``ctypes`` on the extension module's exported symbols, with the
-problem's pointers set once per buffer and the GIL held (the Model releases it). The solutions are therefore bit-identical to the
-Model's (``tests/control/test_daqp_direct.py``).
+problem's pointers set once per buffer and the GIL held (the Model releases it). The
+solutions are therefore bit-identical to the Model's (``tests/control/test_daqp_direct.py``).
 
 The structs below mirror DAQP 0.11.0's ``types.h`` and ``api.h``. Their sizes and offsets
 are the C compiler's for those headers, and the tests check them. For any other DAQP
@@ -125,7 +125,7 @@ class DirectModel:
     references to the arrays, so they must stay C-contiguous float64 (``sense``: int32) and
     must not be reallocated. :meth:`update` passes arrays again: an array that is not the
     one the model holds gets its pointer replaced, as ``Model.update`` does (one it cannot
-    point at: :data:`NOT_USABLE`, nothing changed). The solution is
+    point at, or of another shape: :data:`NOT_USABLE`, nothing changed). The solution is
     written into :attr:`x`, which the next solve overwrites."""
 
     def __init__(self) -> None:
@@ -196,7 +196,7 @@ class DirectModel:
         mask = UPDATE_V | UPDATE_D
         if not (f is self._f and bu is self._bu and bl is self._bl and (H is None or H is self._H)
                 and (A is None or A is self._A)) and not self._replaceable(H, f, A, bu, bl):
-            return NOT_USABLE
+            return NOT_USABLE  # (checked only when an array is new: the held ones were checked)
         if f is not self._f:
             self._f = f
             qp.f = _ptr(f)
@@ -223,9 +223,17 @@ class DirectModel:
             mask |= UPDATE_SENSE
         return int(self._lib.update(mask, self._wp, self._qpp))
 
-    @staticmethod
-    def _replaceable(*arrays: np.ndarray | None) -> bool:
-        return all(a is None or _usable(a, np.float64) for a in arrays)
+    def _replaceable(self, H: np.ndarray | None, f: np.ndarray, A: np.ndarray | None, bu: np.ndarray,
+                     bl: np.ndarray) -> bool:
+        """New arrays the problem can point at: C-contiguous float64 of the set-up's shapes (the C
+        code reads the set-up's sizes from them; ``Model.update`` ignores an array of another shape,
+        this path hands the cycle to the Model instead)."""
+        for new, held in ((H, self._H), (f, self._f), (A, self._A), (bu, self._bu), (bl, self._bl)):
+            if new is None or new is held:
+                continue
+            if held is None or new.shape != held.shape or not _usable(new, np.float64):
+                return False
+        return True
 
     def solve(self) -> tuple[int, int]:
         """``daqp_solve``: (exitflag, iterations); the solution is in :attr:`x`."""
