@@ -416,7 +416,7 @@ def bench_pipette(args: argparse.Namespace) -> dict[str, Any]:
                                "controller_cycle_us": rep["controller"]["cycle_us"]}
         if physics is not None:
             cell_wall = float(timing["cell_s"])
-            loop = float(timing.get("run_s", wall))  # the control loop: the set-up and the report are outside
+            loop = float(timing["run_s"])  # the control loop: the set-up and the report are outside
             run["setup_and_report_s"] = wall - loop
             run["real_time_factor_loop"] = sim / loop if loop > 0 else None
             run["breakdown_us_per_cycle"] = {  # over the control loop

@@ -114,8 +114,9 @@ def _ptr(a: np.ndarray) -> int:
     return int(a.ctypes.data)
 
 
-def _usable(a: np.ndarray, dtype: type) -> bool:
-    return bool(a.dtype == dtype and a.flags.c_contiguous)
+def pointable(*arrays: np.ndarray, dtype: type = np.float64) -> bool:
+    """Arrays the C code can be pointed at: C-contiguous, of ``dtype`` (the senses: int32)."""
+    return all(a.dtype == dtype and a.flags.c_contiguous for a in arrays)
 
 
 class DirectModel:
@@ -164,7 +165,7 @@ class DirectModel:
     def setup(self, H: np.ndarray, f: np.ndarray, A: np.ndarray, bu: np.ndarray, bl: np.ndarray,
               sense: np.ndarray) -> int:
         """``Model.setup(H, f, A, bu, bl, sense)`` (no break points, no warm start): DAQP's flag."""
-        if not (all(_usable(a, np.float64) for a in (H, f, A, bu, bl)) and _usable(sense, np.int32)):
+        if not (pointable(H, f, A, bu, bl) and pointable(sense, dtype=np.int32)):
             raise ValueError("DirectModel needs C-contiguous float64 arrays and int32 senses")
         if self._has_model:  # qp.py makes a new model for a new shape, as it did with daqp.Model
             raise RuntimeError("a DirectModel is set up once")
@@ -231,7 +232,7 @@ class DirectModel:
         for new, held in ((H, self._H), (f, self._f), (A, self._A), (bu, self._bu), (bl, self._bl)):
             if new is None or new is held:
                 continue
-            if held is None or new.shape != held.shape or not _usable(new, np.float64):
+            if held is None or new.shape != held.shape or not pointable(new):
                 return False
         return True
 

@@ -81,21 +81,26 @@ class _Workspace:
                 return self._setup_and_solve(H, f, A, bu, bl, sense, key)
             exitflag, iterations = d.solve()
             return d.x, exitflag, iterations
-        assert self.model is not None
+        model = self.model
+        assert model is not None
         if self.fixed_H is H:  # stage 2's Q_u: the model keeps it (and its factorisation), ~1 µs less
             if A.shape[0]:
-                self.model.update(f=f, A=A, bupper=bu, blower=bl)
+                model.update(f=f, A=A, bupper=bu, blower=bl)
             else:
-                self.model.update(f=f, bupper=bu, blower=bl)
+                model.update(f=f, bupper=bu, blower=bl)
         elif A.shape[0]:  # the senses stay the model's own: its last active set warm-starts the solve
-            self.model.update(H=H, f=f, A=A, bupper=bu, blower=bl)
+            model.update(H=H, f=f, A=A, bupper=bu, blower=bl)
         else:
-            self.model.update(H=H, f=f, bupper=bu, blower=bl)
+            model.update(H=H, f=f, bupper=bu, blower=bl)
+        return self._model_solve(model, nv)
+
+    def _model_solve(self, model: daqp.Model, n: int) -> tuple[np.ndarray, int, int]:
+        """``daqp.Model.solve``: (x, exitflag, iterations)."""
         try:
-            x, _fval, exitflag, info = self.model.solve()
+            x, _fval, exitflag, info = model.solve()
         except RuntimeError:  # the model lost its set-up: solve afresh next time
             self.model = None
-            return _NAN_X(H.shape[0]), -100, 0
+            return _NAN_X(n), -100, 0
         return x, int(exitflag), int(info["iterations"])
 
     def _setup_and_solve(self, H: np.ndarray, f: np.ndarray, A: np.ndarray, bu: np.ndarray, bl: np.ndarray,
@@ -103,7 +108,8 @@ class _Workspace:
         """A new model for this shape (DAQP's C API when its arrays allow it), then its first solve."""
         self.model = self.direct = None
         self._nv = -1
-        if daqp_direct.available() and _pointable(H, f, A, bu, bl) and sense.dtype == np.int32:
+        if daqp_direct.available() and daqp_direct.pointable(H, f, A, bu, bl) and \
+                daqp_direct.pointable(sense, dtype=np.int32):
             d = daqp_direct.DirectModel()
             flag = d.setup(H, f, A, bu, bl, sense)
             if flag < 0:  # e.g. a cost that is not positive definite: no model to solve (never raises)
@@ -119,12 +125,7 @@ class _Workspace:
             return _NAN_X(H.shape[0]), flag, 0
         self.model = model
         self._nv, self._nr, self._key = H.shape[0], A.shape[0], key
-        try:
-            x, _fval, exitflag, info = model.solve()
-        except RuntimeError:  # the model lost its set-up: solve afresh next time
-            self.model = None
-            return _NAN_X(H.shape[0]), -100, 0
-        return x, int(exitflag), int(info["iterations"])
+        return self._model_solve(model, H.shape[0])
 
     def set_result(self, ok: bool, exitflag: int, iterations: int) -> QPResult:
         r = self.result
@@ -136,11 +137,6 @@ class _Workspace:
 
 
 _EMPTY = np.zeros(0)
-
-
-def _pointable(*arrays: np.ndarray) -> bool:
-    """Arrays DAQP's C API can be pointed at (C-contiguous float64)."""
-    return all(a.dtype == np.float64 and a.flags.c_contiguous for a in arrays)
 
 
 def _NAN_X(n: int) -> np.ndarray:
