@@ -21,6 +21,7 @@ Modules, one concern each:
   both with the per-trial timeout;
 * :mod:`.run`: the campaign loop (saving, resume, Ctrl-C);
 * :mod:`.stats`, :mod:`.aggregate`: per-cell statistics, success intervals;
+* :mod:`.paired`: two arms of one campaign compared trial by trial (``tools/paired_compare.py``);
 * :mod:`.report`, :mod:`.jsonio`: the report and its strict JSON;
 * :mod:`.table`, :mod:`.success_map`: the table and the map;
 * :mod:`.progress`, :mod:`.cli`, :mod:`.paths` (output paths checked before the run),
