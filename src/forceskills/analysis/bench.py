@@ -37,8 +37,10 @@ import numpy as np
 
 from forceskills.scenarios.registry import cycle_stats
 
-#: the cycle benchmarks run interleaved in this many rounds
-ROUNDS = 10
+#: the cycle benchmarks run interleaved in this many rounds: 50 cycles (about 10 ms) per chunk, so a
+#: disturbance of this host longer than a few tens of milliseconds falls on all three alike (with 10
+#: rounds of 500 one run's median ratio came out 1.15 against a 5th-percentile ratio of 0.92)
+ROUNDS = 100
 
 
 class _CycleBench:
