@@ -88,6 +88,16 @@ def test_pairs_are_matched_on_every_other_parameter() -> None:
     assert pairs[0][0]["metrics"]["F"] == 1.0 and pairs[0][1]["metrics"]["F"] == 2.0
 
 
+def test_an_arm_is_named_by_its_text_or_its_number() -> None:
+    trials = [{"params": {"k": v, "seed": s}, "metrics": {"F": float(s) + (v == 1300.0)}}
+              for v in (1300.0, 1600.0) for s in range(3)]
+    for a in ("1300", "1300.0", "1.3e3"):
+        c = compare_arms({"trials": trials}, "k", a, "1600", ["F"])
+        assert c.pairs == 3 and c.metrics[0].diff_mean == pytest.approx(1.0)
+    with pytest.raises(ConfigError, match="partner"):
+        compare_arms({"trials": trials}, "k", "fast", "1600", ["F"])
+
+
 def test_non_finite_and_missing_values_are_left_out() -> None:
     trials = [_trial("a", s, 0.0, F=v) for s, v in enumerate([1.0, math.nan, 3.0, 4.0])]
     trials += [_trial("b", s, 0.0, F=v) for s, v in enumerate([1.5, 2.0, math.inf, 3.0])]

@@ -116,7 +116,16 @@ class PairedComparison:
 
 
 def _same(value: Any, label: str) -> bool:
-    return str(value) == label
+    """A parameter's value is the arm given on the command line: the same text, or the same number
+    (``1300`` names the grid's 1300.0)."""
+    if str(value) == label:
+        return True
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        try:
+            return float(label) == float(value)
+        except ValueError:
+            return False
+    return False
 
 
 def pair_trials(trials: Sequence[dict[str, Any]], key: str, a: str, b: str) -> tuple[list[tuple[dict[str, Any],
