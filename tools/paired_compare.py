@@ -14,25 +14,11 @@ Exit 0, or 2 with one line on bad input.
 from __future__ import annotations
 
 import argparse
-import gzip
-import json
 import sys
-from pathlib import Path
 
 from forceskills.analysis.campaign.paired import compare_arms, format_comparison
+from forceskills.analysis.campaign.report import load_report
 from forceskills.errors import ConfigError
-
-
-def _load(path: str) -> dict:
-    p = Path(path)
-    try:
-        raw = gzip.decompress(p.read_bytes()) if p.suffix == ".gz" else p.read_bytes()
-        report = json.loads(raw)
-    except (OSError, ValueError) as exc:
-        raise ConfigError(f"cannot read {p}: {exc}") from None
-    if not isinstance(report, dict):
-        raise ConfigError(f"{p} is not a campaign report")
-    return report
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -48,8 +34,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if not 0.0 < args.confidence < 1.0:
             raise ConfigError(f"--confidence must be in (0, 1), got {args.confidence}")
-        c = compare_arms(_load(args.report), args.key, args.a, args.b, args.metric, args.relative,
-                         confidence=args.confidence)
+        report = load_report(args.report, option="REPORT")
+        c = compare_arms(report, args.key, args.a, args.b, args.metric, args.relative, confidence=args.confidence)
     except ConfigError as exc:
         print(f"paired_compare: {exc}", file=sys.stderr)
         return 2

@@ -9,6 +9,7 @@ same).
 
 from __future__ import annotations
 
+import gzip
 import json
 from collections.abc import Sequence
 from datetime import datetime, timezone
@@ -55,17 +56,19 @@ def build_report(spec: CampaignSpec, trials: Sequence[dict[str, Any]], meta: dic
     }
 
 
-def load_report(path: str | Path) -> dict[str, Any]:
-    """Read a campaign report (ConfigError if missing or not JSON)."""
+def load_report(path: str | Path, option: str = "--resume") -> dict[str, Any]:
+    """Read a campaign report, gzipped when its name ends in ``.gz`` (the reports kept in
+    ``docs/campaigns/``); ConfigError, naming ``option``, if missing, not JSON or not a report."""
     p = Path(path)
     try:
-        report = json.loads(p.read_text())
+        raw = p.read_bytes()
+        report = json.loads(gzip.decompress(raw) if p.suffix == ".gz" else raw)
     except FileNotFoundError:
-        raise ConfigError(f"--resume: no such file {p}") from None
-    except (OSError, ValueError) as exc:
-        raise ConfigError(f"--resume: cannot read {p}: {exc}") from None
+        raise ConfigError(f"{option}: cannot read {p}: no such file") from None
+    except (OSError, ValueError, EOFError) as exc:
+        raise ConfigError(f"{option}: cannot read {p}: {exc}") from None
     if not isinstance(report, dict) or "campaign" not in report or "trials" not in report:
-        raise ConfigError(f"--resume: {p} is not a campaign report")
+        raise ConfigError(f"{option}: {p} is not a campaign report")
     return report
 
 
