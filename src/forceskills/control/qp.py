@@ -149,6 +149,7 @@ class TwoStageQP:
 
     def __init__(self, n: int) -> None:
         self.n = n
+        daqp_direct.available()  # DAQP's library located and its version read here, not in the first solve
         self._ws1 = _Workspace()
         self._ws2 = _Workspace()
         self._levels: dict[int, _Workspace] = {}

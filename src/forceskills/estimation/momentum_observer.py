@@ -47,6 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from forceskills.compiled import prepare
 from forceskills.errors import ConfigError
 from forceskills.estimation import observer_kernels as _k
 from forceskills.robots.model import RobotModel
@@ -181,6 +182,16 @@ class MomentumObserver:
         self._lam_dt = math.nan
         self.initialized = False
         self.time = 0.0
+        # the kernels compiled before any loop, for the arrays _evaluate and update pass (Pinocchio's g
+        # among them; a sample's q̇ and τ: float64, contiguous, as the robot boundary's)
+        g = pin.computeGeneralizedGravity(self._model, self._data, pin.neutral(self._model))
+        tf = self._tf
+        prepare(_k.model_terms, self._p, a, self._p, self._beta, g, False, tf, tf, tf, tf)
+        if friction is not None:
+            prepare(_k.model_terms, self._p, a, self._p, self._beta, g, True, friction.coulomb, self._tanh_v,
+                    friction.viscous, tf)
+        prepare(_k.residual_step, self._p, self._p_prev, 0.0, self._tau_hat, self._beta, self._beta_prev,
+                self._one_minus_lam, self.r, self._tau_hat)
 
     # ------------------------------------------------------------------ model
     def _evaluate(self, q: np.ndarray, v: np.ndarray, p_out: np.ndarray, beta_out: np.ndarray) -> None:

@@ -15,6 +15,7 @@ from enum import Enum
 
 import numpy as np
 
+from forceskills.compiled import prepare
 from forceskills.runtime.safety_kernels import deviates
 
 
@@ -43,6 +44,8 @@ class CommandFeedback:
         self._q: np.ndarray | None = None
         self._v: np.ndarray | None = None
         self._v_meas: np.ndarray | None = None
+        if self.mode is FeedbackMode.COMMAND:  # compiled before any loop
+            prepare(deviates, np.zeros(1), np.zeros(1), self.resync_rad)
 
     @property
     def integrates_command(self) -> bool:

@@ -34,6 +34,7 @@ from enum import Enum
 
 import numpy as np
 
+from forceskills.compiled import prepare
 from forceskills.errors import ConfigError
 from forceskills.runtime import safety_kernels as _k
 
@@ -106,6 +107,9 @@ class MeasurementCheck:
         self._no_tau = np.zeros(0)
         #: what the last bad sample was (joint, what, value), for the failure message
         self.problem = ""
+        # the kernel compiled before any loop (a sample's arrays: float64, contiguous, as the boundary's)
+        prepare(_k.measurement_ok, self._b, self._c, self._no_tau, False, self.lo, self.hi, self.v_hi, self.v_cons,
+                self._q_prev, self._v_prev, False, self.ts)
 
     def forget(self) -> None:
         """The next sample has no predecessor (after a bad run: no consistency test across it)."""
@@ -176,6 +180,7 @@ class WrenchCheck:
         self._b = np.zeros(m)
         self._bad = np.zeros(m, dtype=bool)
         self.problem = ""
+        prepare(_k.wrench_ok, self._b, self.mag, self.jump, self._prev, False)
 
     def forget(self) -> None:
         self._have_prev = False
@@ -231,6 +236,8 @@ class CommandCheck:
         self._c = np.zeros(n)
         self._bad = np.zeros(n, dtype=bool)
         self.problem = ""
+        b = self._b
+        prepare(_k.command_ok, b, b, b, b, self.q_min, self.q_max, self.q_tol, self.v_hi, self.dv_hi)
 
     def check(self, q_next: np.ndarray, v_next: np.ndarray, q_from: np.ndarray, v_from: np.ndarray) -> bool:
         """True when the command may be sent (the state it leaves from is (q_from, q̇_from))."""

@@ -597,7 +597,8 @@ def _run(name: str, p: dict[str, Any], options: RunOptions,
     return ScenarioOutcome(success, metrics, trace, result.cycle_times_s, result.failures, cell.time,
                            extra=extra, series=s, failure_reasons=dict(result.failure_reasons),
                            infeasible_groups=dict(result.infeasible_groups),
-                           scaled_cycles=result.scaled_cycles)
+                           scaled_cycles=result.scaled_cycles,
+                           kernels_compiled_in_loop=result.kernels_compiled_in_loop)
 
 
 _COMMON = (

@@ -37,6 +37,9 @@ def print_summary(report: dict[str, Any]) -> None:
         print("    infeasible: " + ", ".join(f"{k} x{v}" for k, v in sorted(groups.items(), key=lambda kv: -kv[1])))
     if c.get("scaled_cycles"):
         print(f"    slowed along their direction (the joints could not follow): {c['scaled_cycles']} cycles")
+    if c.get("kernels_compiled_in_loop"):
+        print(f"    compiled inside the loop (each a late cycle; docs/realtime.md): "
+              f"{c['kernels_compiled_in_loop']} kernels")
     if c["cycles"] and c["qp_failures"] >= c["cycles"]:
         print("    the robot never moved on its own commands: every cycle was rejected (the reasons above)")
     safety = report.get("safety") or {}

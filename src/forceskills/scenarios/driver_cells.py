@@ -504,7 +504,8 @@ def _outcome(success: bool, metrics: dict[str, Any], result: Any, cell: Any, ser
     return ScenarioOutcome(success, metrics, result.trace, result.cycle_times_s, result.failures, result.time,
                            extra={"safety": safety, **extra}, series=series,
                            failure_reasons=dict(result.failure_reasons),
-                           infeasible_groups=dict(result.infeasible_groups))
+                           infeasible_groups=dict(result.infeasible_groups),
+                           kernels_compiled_in_loop=result.kernels_compiled_in_loop)
 
 
 def _link_figures(link: dict[str, Any], fake: dict[str, Any] | None) -> dict[str, Any]:

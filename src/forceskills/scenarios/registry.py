@@ -3,8 +3,8 @@
 A report is JSON:
 ``{"scenario", "success", "params", "metrics": {...}, "trace": [...],
 "controller": {"cycles", "cycle_us": {"median", "p99", "p999", "max"},
-"qp_failures", "failure_reasons", "infeasible_groups", "scaled_cycles"}, "sim_time_s",
-"wall_time_s"}``, written strictly
+"qp_failures", "failure_reasons", "infeasible_groups", "scaled_cycles"[, "kernels_compiled_in_loop"]},
+"sim_time_s", "wall_time_s"}``, written strictly
 (:func:`report_json`: a non-finite number is ``null``, as in the campaigns).
 """
 
@@ -109,6 +109,8 @@ class ScenarioOutcome:
     infeasible_groups: dict[str, int] = field(default_factory=dict)
     #: cycles whose motion level was slowed along its direction (priorities, docs/controller.md)
     scaled_cycles: int = 0
+    #: kernels compiled inside the program's loop (an executor's run; None: a loop that does not count)
+    kernels_compiled_in_loop: int | None = None
 
 
 @dataclass(frozen=True)
@@ -235,6 +237,8 @@ def run_scenario(name: str, params: dict[str, Any] | None = None, options: RunOp
         "sim_time_s": float(out.sim_time_s),
         "wall_time_s": wall,
     }
+    if out.kernels_compiled_in_loop is not None:
+        report["controller"]["kernels_compiled_in_loop"] = int(out.kernels_compiled_in_loop)
     report.update({k: v for k, v in out.extra.items() if not k.startswith("_")})
     if outcome_sink is not None:
         outcome_sink.append(out)

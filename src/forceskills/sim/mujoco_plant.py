@@ -39,6 +39,7 @@ from typing import Protocol, Sequence
 import mujoco
 import numpy as np
 
+from forceskills.compiled import prepare
 from forceskills.errors import ConfigError
 from forceskills.hal import Health, Measurement
 from forceskills.sim import servo_kernels as _k
@@ -191,6 +192,26 @@ class MujocoArmPlant:
         self.reads = 0
         #: wall time spent inside read() and write() (s)
         self.wall_time = 0.0
+        self._prepare_kernels()
+
+    def _prepare_kernels(self) -> None:
+        """Compile :meth:`write`'s kernels for the arguments it passes (``q_ref``, ``v_ref``: the
+        previous reference's arrays stand in for the cell's), so that none compiles in the loop."""
+        qpos, qvel, qadr, dadr = self._qpos, self._qvel, self.qadr, self.dadr
+        q, v, period = self.q_ref, self.v_ref, self.period
+        if self._hermite:
+            prepare(_k.gather_state, qpos, qvel, qadr, dadr, q, v, self._Q)
+            prepare(_k.hermite_terms, self._Q[1], v, period, dadr, self._aff, self._a_nv, self._VS)
+        else:
+            prepare(_k.double_integrator_terms, q, v, v, period, self._s0, self._half_s0sq, self._s1, qvel, dadr,
+                    self._aff, self._a_nv, self._qr, self._vr, self._VS)
+        prepare(_k.motor_base, self._vr, self.kd, self.gains.feedforward, self._qfrc_bias,
+                self._qfrc_gravcomp, self._Ma_nv, dadr, self._friction_ff, self._fric, self._fl, self._damp,
+                self._tff, self._base)
+        prepare(_k.servo_command, 0, self._ki_on, qpos, qadr, self._qr, self._base, self._kidt, self._integral,
+                self._nilim, self._ilim, self._ctrl, self._servo.start, self._ff.start)
+        prepare(_k.after_step, 0, self._qfrc_act, qvel, dadr, self._TS, self._VS)
+        prepare(_k.mean_torque, self._TS, self._VS, self.kd, self._sat, self._sat_corr, self._tau_meas)
 
     # ------------------------------------------------------------ set-up
     def hold_at(self, q: np.ndarray) -> None:

@@ -22,6 +22,7 @@ from typing import Sequence
 import mujoco
 import numpy as np
 
+from forceskills.compiled import prepare
 from forceskills.sim import servo_kernels as _k
 from forceskills.sim.joint_limit_forces import add_joint_limit_forces
 
@@ -57,6 +58,11 @@ class ConstraintTorqueTruth:
         self.tau_ext = np.zeros(self.n)
         #: increments every period (consumers cache on it)
         self.version = 0
+        if enabled:  # the hooks' kernels, compiled for their arguments before any loop
+            prepare(_k.truth_begin, self._qc_sum, self._internal_sum, self._qx_sum, self._fr_arm_sum, self._xfrc)
+            prepare(_k.truth_accumulate, self._qc, self._qc_sum, data.efc_force, data.ne, data.nf, self._fr_arm_sum)
+            prepare(_k.truth_end, self._qc_sum, self._internal_sum, self._xf_any, self._qx_sum, self.dadr,
+                    self._fr_arm_sum, self.substeps, self._qfrc_applied, self.tau_ext)
 
     def begin_period(self) -> None:
         if not self.enabled:

@@ -48,6 +48,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from forceskills.compiled import specializations
 from forceskills.control.commands import AxisCommand, Mode
 from forceskills.control.controller import ReactiveForceController, StepResult
 from forceskills.errors import ConfigError
@@ -267,6 +268,9 @@ class ExecutionResult:
     #: with a priority level that got nothing beyond the levels above (its QP failed)
     scaled_cycles: int = 0
     level_failed_cycles: int = 0
+    #: compiled kernels that compiled (or loaded from numba's cache) inside the loop: 0 when every
+    #: object prepared its kernels when it was built (forceskills.compiled); each one cost a period
+    kernels_compiled_in_loop: int = 0
     #: wall time of the controller steps (bounded: exact count and max, percentiles over the latest)
     cycle_times: CycleTimes = field(default_factory=CycleTimes, repr=False)
 
@@ -282,7 +286,8 @@ class ExecutionResult:
                 "infeasible_groups": dict(self.infeasible_groups), "fault": self.fault,
                 "fault_detail": self.fault_detail, "held_cycles": self.held_cycles,
                 "unknown_wrench_cycles": self.unknown_wrench_cycles, "scaled_cycles": self.scaled_cycles,
-                "level_failed_cycles": self.level_failed_cycles, "trace": [dict(e) for e in self.trace]}
+                "level_failed_cycles": self.level_failed_cycles,
+                "kernels_compiled_in_loop": self.kernels_compiled_in_loop, "trace": [dict(e) for e in self.trace]}
 
 
 class CycleInfo:
@@ -342,6 +347,7 @@ class Executor:
         self.fault_detail = ""
         self.held_cycles = 0
         self.unknown_wrench_cycles = 0
+        self.kernels_compiled_in_loop = 0
         c = self.controller
         self.inputs = GuardInputs(np.zeros(c.m), c.x, c.xdot)
         self.info = CycleInfo()
@@ -458,9 +464,11 @@ class Executor:
         rt = RealtimeSection(self.realtime) if self.realtime is not None else None
         if rt is not None:
             rt.__enter__()
+        compiled = specializations()
         try:
             self._loop(max_time_s, t0, rt)
         finally:
+            self.kernels_compiled_in_loop = specializations() - compiled
             if rt is not None:
                 rt.__exit__(None, None, None)
                 self.realtime_applied = dict(rt.applied)
@@ -547,6 +555,7 @@ class Executor:
             fault=self.fault,
             fault_detail=self.fault_detail,
             held_cycles=self.held_cycles,
+            kernels_compiled_in_loop=self.kernels_compiled_in_loop,
             unknown_wrench_cycles=self.unknown_wrench_cycles,
         )
 
