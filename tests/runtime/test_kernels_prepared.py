@@ -1,8 +1,8 @@
 """No compiled kernel compiles (or loads from numba's cache) inside a program's loop.
 
 A kernel's first call costs 2-10 ms from the cache and up to a second without one: on a robot, a
-missed period (before this test's fix, the insertion through the fake EGM controller lost its link
-in the first cycle on a cold cache, and in most runs on a warm one: docs/realtime.md). Each case runs in a
+missed period (before this test's fix the insertion through the fake EGM controller lost its link in
+its first cycles in 22 of 22 runs on a warm cache and 3 of 3 on a cold one: docs/realtime.md). Each case runs in a
 fresh interpreter: in this one, kernels some earlier test compiled would hide one that is prepared
 too late. No timing is asserted; the count is ``controller.kernels_compiled_in_loop``.
 """
