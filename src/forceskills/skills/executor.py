@@ -461,10 +461,10 @@ class Executor:
         t0 = float(cell.time)
         self.bound.refresh()
         self.enter(0, "start", t0)
+        compiled = specializations()  # before the real-time section: its collection and freeze come last
         rt = RealtimeSection(self.realtime) if self.realtime is not None else None
         if rt is not None:
             rt.__enter__()
-        compiled = specializations()
         try:
             self._loop(max_time_s, t0, rt)
         finally:
