@@ -247,6 +247,20 @@ def test_supervisor_window_counts_the_last_100_ticks() -> None:
     assert s.window_misses == 0 and s.late == 10
 
 
+def test_supervisor_keeps_the_longest_run_of_misses_over_its_life_and_since_the_window_reset() -> None:
+    """The set-up's misses (before the first command resets the window) stay in the life-long maximum but
+    not in the one the consecutive-miss limit is held to."""
+    s = LinkSupervisor()
+    for _ in range(20):  # the program is still being set up: nobody answers
+        s.unanswered_tick()
+    assert s.max_consecutive == 20 and s.max_consecutive_since_reset == 20
+    s.reset_window()  # the first command
+    assert s.max_consecutive == 20 and s.max_consecutive_since_reset == 0
+    for late in (True, True, False, True, True, True, False):
+        s.answered_tick(late=late)
+    assert s.max_consecutive == 20 and s.max_consecutive_since_reset == 3 and s.consecutive == 0
+
+
 def test_velocity_from_positions_uses_the_time_stamps() -> None:
     est = VelocityFromPositions(2, max_step_s=0.05)
     assert np.all(est.update(np.array([0.0, 1.0]), 0.0) == 0.0)

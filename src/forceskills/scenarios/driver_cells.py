@@ -522,7 +522,9 @@ def _link_figures(link: dict[str, Any], fake: dict[str, Any] | None) -> dict[str
         "datagrams_superseded": sum(a["superseded"] for a in arms),
         "datagrams_stale": sum(a["stale"] for a in arms),
         "datagrams_bad": sum(sum(a["bad"].values()) for a in arms),
+        # over the link's life (the set-up after the session opened included), and from the first command on
         "max_consecutive_misses": max(a["max_consecutive_misses"] for a in arms),
+        "max_consecutive_misses_armed": max(a["max_consecutive_misses_armed"] for a in arms),
         "max_echo_age": max(a["max_echo_age"] for a in arms),
         "references_clamped": link.get("clamped", 0),
     }

@@ -621,7 +621,9 @@ class EgmYuMi:
             out[arm.name] = {
                 "received": arm.channel.received, "superseded": arm.channel.superseded, "gaps": s.gaps,
                 "stale": s.stale, "late": s.late, "answered": s.answered, "restarts": s.restarts,
-                "max_consecutive_misses": s.max_consecutive, "bad": dict(arm.bad),
+                "max_consecutive_misses": s.max_consecutive,
+                "max_consecutive_misses_armed": s.max_consecutive_since_reset if self.armed else 0,
+                "bad": dict(arm.bad),
                 "torque_samples": 0 if arm.torque is None else arm.torque.received,
                 "max_echo_age": arm.max_echo_age,
             }

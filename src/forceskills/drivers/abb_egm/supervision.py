@@ -44,7 +44,10 @@ class LinkSupervisor:
         self._pos = 0
         self.window_misses = 0
         self.consecutive = 0
+        #: the longest run of consecutive misses over the driver's life (set-up included), and since
+        #: the window was last reset (the first command, a cleared fault): the run the limit is held to
         self.max_consecutive = 0
+        self.max_consecutive_since_reset = 0
         #: cumulative counters over the driver's life
         self.gaps = 0
         self.stale = 0
@@ -110,6 +113,7 @@ class LinkSupervisor:
         if miss:
             self.consecutive += 1
             self.max_consecutive = max(self.max_consecutive, self.consecutive)
+            self.max_consecutive_since_reset = max(self.max_consecutive_since_reset, self.consecutive)
         else:
             self.consecutive = 0
 
@@ -121,3 +125,4 @@ class LinkSupervisor:
         self._ring[:] = False
         self.window_misses = 0
         self.consecutive = 0
+        self.max_consecutive_since_reset = 0
