@@ -8,7 +8,11 @@ One UDP datagram per request and one per reply, UTF-8 JSON objects::
     anything else or a failing request                               -> {"id": n, "ok": false, "error": "..."}
 
 Every request is idempotent, so the client re-sends on a lost reply; a
-reply whose id is not the request's is dropped. On a real YuMi this would be
+reply whose id is not the request's is dropped (a late answer to a gripper poll is
+kept for that gripper). ``gripper_busy``, which a program calls every control cycle while
+a gripper moves, waits for its reply at most ``poll_wait_s`` and otherwise answers with
+the last state the robot reported (busy until the robot says otherwise): a lost datagram
+never stalls the loop (docs/egm.md). On a real YuMi this would be
 a RAPID task (SmartGripper, a camera's look-and-move) or RWS; the fake
 serves it from its plant's ``grippers`` and ``poses``.
 """
@@ -65,14 +69,24 @@ class SideChannelClient:
     """Grippers and poses of a remote robot (a :class:`~forceskills.hal.GripperPort` and
     :class:`~forceskills.hal.PoseSource`)."""
 
-    def __init__(self, host: str, port: int, timeout_s: float = 0.1, retries: int = 5) -> None:
+    def __init__(self, host: str, port: int, timeout_s: float = 0.1, retries: int = 5,
+                 poll_wait_s: float = 0.002) -> None:
         self.addr = (host, int(port))
         self.timeout_s = float(timeout_s)
         self.retries = int(retries)
+        #: how long a gripper poll waits for its reply inside a control cycle
+        self.poll_wait_s = float(poll_wait_s)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1" if host.startswith("127.") else "0.0.0.0", 0))
         self._id = 0
         self.resent = 0
+        #: per gripper: the last state the robot reported, and the poll awaiting its answer
+        #: (id, first sent, last sent)
+        self._busy: dict[str, bool] = {}
+        self._poll: dict[str, tuple[int, float, float]] = {}
+        self._poll_names: dict[int, str] = {}
+        #: gripper polls answered only after their cycle's wait (the cycle used the last known state)
+        self.polls_late = 0
 
     def call(self, op: str, **args) -> dict:
         """Any request (the plant's own operations); the reply, or LinkFailure."""
@@ -96,22 +110,76 @@ class SideChannelClient:
                     data, _ = self.sock.recvfrom(MAX_BYTES)
                 except (TimeoutError, ConnectionRefusedError):
                     break
-                try:
-                    rep = json.loads(data.decode("utf-8"))
-                except ValueError:
-                    continue
-                if isinstance(rep, dict) and rep.get("id") == rid:
+                rep = self._decode(data)
+                if rep is not None and rep.get("id") == rid:
                     if not rep.get("ok"):
                         raise SideChannelError(f"side channel {op}: {rep.get('error', 'failed')}")
                     return rep
         raise LinkFailure(f"side channel at {self.addr[0]}:{self.addr[1]}: no reply to {op} "
                           f"after {self.retries} tries")
 
+    def _decode(self, data: bytes) -> dict | None:
+        """A reply as a dict (None: not one); an answer to a gripper poll goes to that gripper's state."""
+        try:
+            rep = json.loads(data.decode("utf-8"))
+        except ValueError:
+            return None
+        if not isinstance(rep, dict):
+            return None
+        rid = rep.get("id")
+        name = self._poll_names.pop(rid, None) if isinstance(rid, int) else None
+        if name is not None:
+            self._poll.pop(name, None)
+            if not rep.get("ok"):
+                raise SideChannelError(f"side channel gripper_busy: {rep.get('error', 'failed')}")
+            self._busy[name] = bool(rep.get("busy"))
+        return rep
+
     def set_gripper(self, name: str, closed: bool) -> None:
         self._call("set_gripper", name=name, closed=bool(closed))
+        self._busy[name] = True  # moving until the robot reports otherwise
+        self._forget_poll(name)
 
     def gripper_busy(self, name: str) -> bool:
-        return bool(self._call("gripper_busy", name=name)["busy"])
+        """Whether gripper ``name`` is still moving, for this control cycle: the answer to this
+        cycle's poll if it comes within ``poll_wait_s``, else the last state the robot reported
+        (busy before any report). A poll unanswered for ``timeout_s`` is re-sent; one unanswered
+        after ``retries`` tries is a LinkFailure, as any request."""
+        now = time.monotonic()
+        poll = self._poll.get(name)
+        if poll is not None and now - poll[1] > self.timeout_s * self.retries:
+            self._forget_poll(name)
+            raise LinkFailure(f"side channel at {self.addr[0]}:{self.addr[1]}: no reply to gripper_busy "
+                              f"after {self.retries} tries")
+        if poll is None:
+            self._id += 1
+            rid = self._id
+            self._poll[name] = (rid, now, now)
+            self._poll_names[rid] = name
+            self.sock.sendto(json.dumps({"id": rid, "op": "gripper_busy", "name": name}).encode("utf-8"), self.addr)
+        elif now - poll[2] > self.timeout_s:  # its reply was lost: the same request again
+            self.resent += 1
+            self._poll[name] = (poll[0], poll[1], now)
+            self.sock.sendto(json.dumps({"id": poll[0], "op": "gripper_busy", "name": name}).encode("utf-8"),
+                             self.addr)
+        end = now + self.poll_wait_s
+        while name in self._poll:
+            left = end - time.monotonic()
+            if left <= 0:
+                self.polls_late += 1
+                break
+            self.sock.settimeout(left)
+            try:
+                data, _ = self.sock.recvfrom(MAX_BYTES)
+            except (TimeoutError, ConnectionRefusedError):
+                continue
+            self._decode(data)
+        return self._busy.get(name, True)
+
+    def _forget_poll(self, name: str) -> None:
+        poll = self._poll.pop(name, None)
+        if poll is not None:
+            self._poll_names.pop(poll[0], None)
 
     def named_pose(self, name: str) -> dict[str, float] | None:
         pose = self._call("named_pose", name=name)["pose"]
