@@ -101,15 +101,7 @@ class SideChannelClient:
                 self.resent += 1
             self.sock.sendto(payload, self.addr)
             end = time.monotonic() + self.timeout_s
-            while True:
-                left = end - time.monotonic()
-                if left <= 0:
-                    break
-                self.sock.settimeout(left)
-                try:
-                    data, _ = self.sock.recvfrom(MAX_BYTES)
-                except (TimeoutError, ConnectionRefusedError):
-                    break
+            while (data := self._receive(end)) is not None:
                 rep = self._decode(data)
                 if rep is not None and rep.get("id") == rid:
                     if not rep.get("ok"):
@@ -164,17 +156,23 @@ class SideChannelClient:
                              self.addr)
         end = now + self.poll_wait_s
         while name in self._poll:
-            left = end - time.monotonic()
-            if left <= 0:
+            data = self._receive(end)
+            if data is None:
                 self.polls_late += 1
                 break
-            self.sock.settimeout(left)
-            try:
-                data, _ = self.sock.recvfrom(MAX_BYTES)
-            except (TimeoutError, ConnectionRefusedError):
-                continue
             self._decode(data)
         return self._busy.get(name, True)
+
+    def _receive(self, end: float) -> bytes | None:
+        """One datagram before the monotonic time ``end`` (None: none came, or the port refused)."""
+        left = end - time.monotonic()
+        if left <= 0:
+            return None
+        self.sock.settimeout(left)
+        try:
+            return self.sock.recvfrom(MAX_BYTES)[0]
+        except (TimeoutError, ConnectionRefusedError):
+            return None
 
     def _forget_poll(self, name: str) -> None:
         poll = self._poll.pop(name, None)
