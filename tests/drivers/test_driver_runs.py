@@ -151,6 +151,22 @@ def test_driver_keys_are_refused_for_a_simulated_robot(capsys) -> None:
     assert "egm_loss: does not apply to robot=yumi" in capsys.readouterr().err
 
 
+def test_the_loop_can_be_pinned_to_a_core_through_a_driver_and_the_core_is_given_back(capsys) -> None:
+    """``loop_cpu`` pins the program's loop (the report says what took effect); the process's cores are
+    restored after the run. The priority is asked for only where the process may have it."""
+    before = os.sched_getaffinity(0)
+    core = min(before)
+    prio = 10 if os.geteuid() == 0 else 0
+    report, _ = _run("peg-in-hole", {**LOCKSTEP, "max_time_s": 0.2, "loop_cpu": core, "loop_priority": prio})
+    applied = report["metrics"]["loop_realtime"]
+    assert f"core {core}" in applied and ("SCHED_FIFO 10" in applied if prio else "priority" not in applied)
+    assert os.sched_getaffinity(0) == before
+    assert main(["run", "pipette", "--set", "loop_cpu=0"]) == 2
+    assert "loop_cpu: does not apply to robot=yumi" in capsys.readouterr().err
+    assert main(["run", "peg-in-hole", "--set", "robot=egm-fake", "--set", "loop_priority=100"]) == 2
+    assert "loop_priority: 100 is out of range" in capsys.readouterr().err
+
+
 @pytest.mark.egm_e2e
 def test_the_pipette_through_egm_transparent_lockstep_reproduces_the_direct_run() -> None:
     """Section 8 in full (insertion, cap grasp, look-and-move over the side channel, rotation) through UDP."""

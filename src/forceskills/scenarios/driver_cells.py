@@ -57,6 +57,12 @@ class DriverLinkError(ForceSkillsError):
 
 HOST = Param("host", "", "", "the robot's address (robot=franka: the FCI address; robot=egm: the controller, for "
              "the side channel; franky-sim and egm-fake: a loopback address, chosen when empty)", str)
+LOOP_KEYS = (
+    Param("loop_cpu", -1, "", "pin the program's control loop to this core (-1: not pinned; docs/realtime.md)", int,
+          -1, 4095),
+    Param("loop_priority", 0, "", "run the control loop at this SCHED_FIFO priority, 1-99 (0: the normal "
+          "scheduler; needs the right; docs/realtime.md)", int, 0, 99),
+)
 FRANKA_KEYS = (
     Param("franka_realtime", "auto", "", "libfranka's real-time scheduling (auto: enforce on a real arm, ignore on "
           "franky-sim)", str, choices=("auto", "enforce", "ignore")),
@@ -100,16 +106,28 @@ EGM_KEYS = (
     Param("egm_echo", "auto", "", "check the reference the robot reports tracking (auto: on with the fake, whose "
           "echo is exact; off on a real controller until verified)", str, choices=("auto", "on", "off")),
 )
-DRIVER_KEYS = frozenset(p.key for p in (HOST, *FRANKA_KEYS, *EGM_KEYS))
+DRIVER_KEYS = frozenset(p.key for p in (HOST, *LOOP_KEYS, *FRANKA_KEYS, *EGM_KEYS))
 #: the keys of the fake controller (robot=egm-fake only)
 _FAKE_KEYS = ("egm_mode", "egm_clock", "egm_loss", "egm_outage_ticks", "egm_link_down_ticks", "egm_outage_start_s",
               "egm_lag_ticks", "egm_gain")
-_DEFAULTS = {p.key: p.default for p in (HOST, *FRANKA_KEYS, *EGM_KEYS)}
+_DEFAULTS = {p.key: p.default for p in (HOST, *LOOP_KEYS, *FRANKA_KEYS, *EGM_KEYS)}
 
 
 def driver_params(scenario: str) -> tuple[Param, ...]:
     """The ``--set`` keys of the drivers for a YuMi scenario (the Franka keys only for the peg-in-hole)."""
-    return (HOST,) + (FRANKA_KEYS if scenario == "peg-in-hole" else ()) + EGM_KEYS
+    return (HOST, *LOOP_KEYS) + (FRANKA_KEYS if scenario == "peg-in-hole" else ()) + EGM_KEYS
+
+
+def _loop_options(p: dict[str, Any]) -> RealtimeOptions:
+    """The program loop's real-time discipline: the collector held off always, a core and a FIFO priority
+    when asked (what the OS refuses is reported, never raised: docs/realtime.md)."""
+    cpu, prio = int(p.get("loop_cpu", -1)), int(p.get("loop_priority", 0))
+    return RealtimeOptions(cpu=None if cpu < 0 else cpu, priority=prio or None)
+
+
+def _applied(result: Any) -> str:
+    """What the loop's real-time section applied, for the report ("gc freeze, core 1, SCHED_FIFO 50")."""
+    return ", ".join(f"{k} {v}" for k, v in (getattr(result, "realtime_applied", None) or {}).items())
 
 
 def _set(p: dict[str, Any], keys: Any) -> list[str]:
@@ -438,9 +456,9 @@ def _run_egm(name: str, p: dict[str, Any], options: RunOptions, cell_keys: dict[
 
             rec = _Recorder(controller, tick)
             max_time = float(p.get("max_time_s") or MAX_TIME[name])
-            # the loop's real-time discipline: the collector held off (docs/realtime.md)
+            # the loop's real-time discipline: the collector held off, a core and a priority if asked
             executor = Executor(bind(program, controller), cell, rec.hook(options, max_time, cfg.period),
-                                realtime=RealtimeOptions())
+                                realtime=_loop_options(p))
             # (the executor refused a program this cell cannot run before anything moved)
             try:
                 robot.connect()
@@ -484,6 +502,7 @@ def _run_egm(name: str, p: dict[str, Any], options: RunOptions, cell_keys: dict[
         metrics["ticks_after_program"] = int(len(after))
         metrics["final_joint_speed_rad_s"] = float(rows[-1, cols.index("speed_max_rad_s")])
     metrics["real_time_factor"] = float(result.time / wall) if wall > 0 else math.inf
+    metrics["loop_realtime"] = _applied(result)
     metrics["qp_failure_reasons"] = dict(result.failure_reasons)
     extra: dict[str, Any] = {
         "_plot": _plot_factory(name, p), "link": link, "fake": fake_stats,
@@ -605,7 +624,8 @@ def _run_franka(name: str, p: dict[str, Any], options: RunOptions) -> ScenarioOu
         rec = _Recorder(controller, lambda: -1, keep_q=True)
         max_time = float(p.get("max_time_s") or MAX_TIME[name])
         t0 = time.perf_counter()
-        result, fault = run_program(program, cell, max_time, rec.hook(options, max_time, cell.ts))
+        result, fault = run_program(program, cell, max_time, rec.hook(options, max_time, cell.ts),
+                                    realtime=_loop_options(p))
         wall = time.perf_counter() - t0
         if setup.truth is not None and setup.server is not None and setup.server.alive():
             try:
@@ -634,6 +654,7 @@ def _run_franka(name: str, p: dict[str, Any], options: RunOptions) -> ScenarioOu
         "limiter_ticks": stats.get("limiter_ticks"),
         "real_time_factor": float(result.time / wall) if wall > 0 else math.inf,
         "qp_failure_reasons": dict(result.failure_reasons),
+        "loop_realtime": _applied(result),
     })
     s = rec.series(None, tuple(controller.robot.joint_names))
     # franky-sim: the truth must agree that the peg is in; a real arm has only the program's word

@@ -271,6 +271,8 @@ class ExecutionResult:
     #: compiled kernels that compiled (or loaded from numba's cache) inside the loop: 0 when every
     #: object prepared its kernels when it was built (forceskills.compiled); each one cost a period
     kernels_compiled_in_loop: int = 0
+    #: what the real-time section applied and what the OS refused (empty: the loop ran without one)
+    realtime_applied: dict[str, AnyType] = field(default_factory=dict)
     #: wall time of the controller steps (bounded: exact count and max, percentiles over the latest)
     cycle_times: CycleTimes = field(default_factory=CycleTimes, repr=False)
 
@@ -556,6 +558,7 @@ class Executor:
             fault_detail=self.fault_detail,
             held_cycles=self.held_cycles,
             kernels_compiled_in_loop=self.kernels_compiled_in_loop,
+            realtime_applied=dict(self.realtime_applied),
             unknown_wrench_cycles=self.unknown_wrench_cycles,
         )
 

@@ -198,15 +198,17 @@ def build_peg_cell(params: Mapping[str, Any] | None = None) -> FrankaPegSetup:
                           feedback=feedback, geometry=g, server=server, params=p)
 
 
-def run_program(program: Any, cell: Cell, max_time_s: float, on_cycle: Any = None) -> tuple[Any, str]:
+def run_program(program: Any, cell: Cell, max_time_s: float, on_cycle: Any = None,
+                realtime: Any = None) -> tuple[Any, str]:
     """Run ``program`` with the skill executor. A robot fault (``Health.fault``) ends it in the
     program's failure state with the fault as the reason (the cell and the executor do this for every
-    robot). Returns (ExecutionResult, fault or "")."""
+    robot). ``realtime``: the loop's :class:`~forceskills.runtime.realtime.RealtimeOptions` (default:
+    the collector held off, no core, no priority). Returns (ExecutionResult, fault or "")."""
     from forceskills.runtime.realtime import RealtimeOptions
     from forceskills.skills.executor import run
 
     # the loop's real-time discipline: the collector held off (docs/realtime.md)
-    result = run(program, cell, max_time_s, on_cycle=on_cycle, realtime=RealtimeOptions())
+    result = run(program, cell, max_time_s, on_cycle=on_cycle, realtime=realtime or RealtimeOptions())
     fault = ""
     if result.fault:
         m = cell.measurement
