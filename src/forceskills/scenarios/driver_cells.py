@@ -127,7 +127,7 @@ def _loop_options(p: dict[str, Any]) -> RealtimeOptions:
 
 def _applied(result: Any) -> str:
     """What the loop's real-time section applied, for the report ("gc freeze, cpu core 1, priority SCHED_FIFO 50")."""
-    return ", ".join(f"{k} {v}" for k, v in (getattr(result, "realtime_applied", None) or {}).items())
+    return ", ".join(f"{k} {v}" for k, v in result.realtime_applied.items())
 
 
 def _set(p: dict[str, Any], keys: Any) -> list[str]:

@@ -81,9 +81,9 @@ class SideChannelClient:
         self._id = 0
         self.resent = 0
         #: per gripper: the last state the robot reported, and the poll awaiting its answer
-        #: (id, first sent, last sent)
+        #: (id, its datagram, first sent, last sent)
         self._busy: dict[str, bool] = {}
-        self._poll: dict[str, tuple[int, float, float]] = {}
+        self._poll: dict[str, tuple[int, bytes, float, float]] = {}
         self._poll_names: dict[int, str] = {}
         #: gripper polls answered only after their cycle's wait (the cycle used the last known state)
         self.polls_late = 0
@@ -92,10 +92,13 @@ class SideChannelClient:
         """Any request (the plant's own operations); the reply, or LinkFailure."""
         return self._call(op, **args)
 
-    def _call(self, op: str, **args) -> dict:
+    def _request(self, op: str, **args) -> tuple[int, bytes]:
+        """A new request: its id and its datagram (re-sent as it is when its reply is lost)."""
         self._id += 1
-        rid = self._id
-        payload = json.dumps({"id": rid, "op": op, **args}).encode("utf-8")
+        return self._id, json.dumps({"id": self._id, "op": op, **args}).encode("utf-8")
+
+    def _call(self, op: str, **args) -> dict:
+        rid, payload = self._request(op, **args)
         for attempt in range(self.retries):
             if attempt:
                 self.resent += 1
@@ -139,21 +142,19 @@ class SideChannelClient:
         after ``retries`` tries is a LinkFailure, as any request."""
         now = time.monotonic()
         poll = self._poll.get(name)
-        if poll is not None and now - poll[1] > self.timeout_s * self.retries:
+        if poll is not None and now - poll[2] > self.timeout_s * self.retries:
             self._forget_poll(name)
             raise LinkFailure(f"side channel at {self.addr[0]}:{self.addr[1]}: no reply to gripper_busy "
                               f"after {self.retries} tries")
         if poll is None:
-            self._id += 1
-            rid = self._id
-            self._poll[name] = (rid, now, now)
+            rid, payload = self._request("gripper_busy", name=name)
+            self._poll[name] = (rid, payload, now, now)
             self._poll_names[rid] = name
-            self.sock.sendto(json.dumps({"id": rid, "op": "gripper_busy", "name": name}).encode("utf-8"), self.addr)
-        elif now - poll[2] > self.timeout_s:  # its reply was lost: the same request again
+            self.sock.sendto(payload, self.addr)
+        elif now - poll[3] > self.timeout_s:  # its reply was lost: the same request again
             self.resent += 1
-            self._poll[name] = (poll[0], poll[1], now)
-            self.sock.sendto(json.dumps({"id": poll[0], "op": "gripper_busy", "name": name}).encode("utf-8"),
-                             self.addr)
+            self._poll[name] = (poll[0], poll[1], poll[2], now)
+            self.sock.sendto(poll[1], self.addr)
         end = now + self.poll_wait_s
         while name in self._poll:
             data = self._receive(end)
