@@ -243,6 +243,13 @@ def test_a_refused_include_does_not_cascade(tmp_path: Path) -> None:
     assert d.message == "cannot include 'dir.task': not a regular file: a directory"
 
 
+def test_an_include_path_with_a_nul_character_is_a_located_error(tmp_path: Path) -> None:
+    """Found by the mutation fuzz: the OS cannot name such a file, and the checker said "internal error"."""
+    (tmp_path / "main.task").write_text('include "lib\0.task"\n' + OK_STATE)
+    (d,) = check_file(tmp_path / "main.task")
+    assert (d.line, d.col) == (1, 9) and d.message == "cannot include 'lib\\x00.task': a path has no NUL character"
+
+
 def test_locations_far_into_a_file_are_exact() -> None:
     states = "".join(DENSE.format(i=i) for i in range(500))
     text = "program p\n" + states + "state bad:\n    MoveAlong z [1 N]\n    until |Fz| > 1 N\nsuccess done\n"

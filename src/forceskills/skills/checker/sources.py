@@ -55,6 +55,8 @@ def read_task_file(path: str, max_bytes: int = MAX_FILE_BYTES) -> str:
         fd = os.open(path, _OPEN_FLAGS)
     except OSError as exc:
         raise SourceError(exc.strerror or str(exc)) from None
+    except ValueError:  # a NUL in the name
+        raise SourceError("a path has no NUL character") from None
     try:
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):  # swapped after the first look
@@ -102,6 +104,9 @@ class Includes:
     def read(self, path: str, from_file: str) -> tuple[str, str] | None:
         """(full path, text) of ``include "path"`` in ``from_file``; None when that
         file is already included; IncludeRefused with the reason otherwise."""
+        if "\0" in path:  # no OS names such a file (os.stat and realpath raise ValueError on it)
+            shown = path.replace("\0", "\\x00")
+            raise IncludeRefused(f"cannot include '{shown}': a path has no NUL character")
         here = os.path.dirname(from_file)
         full = path if os.path.isabs(path) else os.path.normpath(os.path.join(here, path))
         key = self.key(full)
