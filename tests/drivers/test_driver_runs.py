@@ -306,7 +306,10 @@ def test_franky_sim_peg_in_hole_from_the_command_line(tmp_path) -> None:
 
     Whether the peg goes in depends on real time on a shared machine (a descheduled I/O process misses ticks
     and can release the peg early: docs/franka.md), so it is printed here, not asserted; test_franka_sim.py
-    asserts the insertion of the same program in process."""
+    asserts the insertion of the same program in process. For the same reason the link can fault on real time:
+    the loop's own success rate under 0.9 (``communication``; CI, stop 23: 0.89 once) or the controller behind
+    the robot (``timing``; three CPU burners beside it). Then the run must end the fail-safe way, in the failure
+    state with that named fault and exit status 1, which is asserted instead; any other fault fails the test."""
     pytest.importorskip("pylibfranka")
     pytest.importorskip("franky_sim")
     rep = tmp_path / "r.json"
@@ -317,11 +320,18 @@ def test_franky_sim_peg_in_hole_from_the_command_line(tmp_path) -> None:
     print("\nfranky-sim:", {k: m[k] for k in ("inserted", "insertion_depth_mm", "peak_force_N", "tick_work_median_ms",
                                               "tick_work_p99_ms", "tick_work_p99_9_ms", "tick_work_max_ms",
                                               "ticks_missed", "lowest_success_rate")}, r["load_average"])
-    assert out.returncode == (0 if m["inserted"] else 1), out.stdout[-2000:] + out.stderr[-2000:]
+    log = out.stdout[-2000:] + out.stderr[-2000:]
     assert "Traceback" not in out.stderr and r["params"]["wrench"] == "sensorless"
-    assert r["trace"][-1]["state"] in ("done", "failed") and m["fault"] == ""
+    if m["fault"]:  # the link's real time failed on this machine: the fail-safe path, named
+        print("franky-sim fault:", m["fault"])
+        assert m["fault"] in ("communication", "timing") and out.returncode == 1, log
+        assert r["trace"][-1]["state"] == "failed" and r["trace"][-1]["reason"].startswith("robot: "), log
+        assert r["safety"]["fault_reason"] == "robot" and "fault: robot: " in out.stdout, log
     for k in ("tick_work_median_ms", "tick_work_p99_ms", "tick_work_p99_9_ms", "tick_work_max_ms", "ticks_missed",
               "lowest_success_rate", "insertion_depth_mm", "peak_force_N"):
         assert isinstance(m[k], (int, float)), k
-    assert r["driver"]["ticks"] > 2000 and r["truth"]["inserted"] == m["inserted"]
-    assert m["insertion_depth_mm"] > 0.0  # the program ran into the bore: the insertion moved the peg
+    assert r["truth"]["inserted"] == m["inserted"]
+    if not m["fault"]:
+        assert out.returncode == (0 if m["inserted"] else 1), log
+        assert r["trace"][-1]["state"] in ("done", "failed") and r["driver"]["ticks"] > 2000
+        assert m["insertion_depth_mm"] > 0.0  # the program ran into the bore: the insertion moved the peg
