@@ -68,3 +68,13 @@ def test_snapshots_need_a_renderer_and_are_reported(tmp_path) -> None:  # type: 
     (msg,) = rep["snapshots"]  # written, or a plain reason where GL is missing
     assert (tmp_path / "s.png").is_file() == ("not written" not in msg)
     assert rep["cell_timing"]["physics_steps"] == 4 * rep["controller"]["cycles"]
+    # MuJoCo's timers of a step's stages: nested, so the parts fit inside the whole
+    st = rep["cell_timing"]["physics_us_per_step"]
+    assert all(v > 0.0 for v in st.values())
+    assert st["broad_phase"] + st["narrow_phase"] <= st["collision"] <= st["position"] < st["step"]
+    assert st["kinematics"] + st["inertia"] + st["collision"] + st["constraint_rows"] <= st["position"]
+    # the forward pass's stages fit inside the step; the integrator's timer does not add up with them (measured:
+    # the five summed exceed the step by about 1 µs in 40), so it is checked on its own
+    assert st["position"] + st["velocity"] + st["actuation"] + st["constraint_solver"] <= st["step"]
+    assert 0.0 < st["integrator"] < st["step"]
+    assert st["step"] == pytest.approx(1e6 * rep["cell_timing"]["physics_s"] / rep["cell_timing"]["physics_steps"])

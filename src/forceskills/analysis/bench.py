@@ -429,6 +429,7 @@ def bench_pipette(args: argparse.Namespace) -> dict[str, Any]:
             }
             run["physics_steps"] = steps
             run["mj_step_us"] = 1e6 * physics / steps if steps else None
+            run["physics_us_per_step"] = timing.get("physics_us_per_step")  # MuJoCo's stages of a step
             run["real_time_factor_bound_by_physics"] = sim / physics if physics > 0 else None
         runs.append(run)
     rtf = [r["real_time_factor"] for r in runs]

@@ -456,12 +456,18 @@ def _snapshot(sim: Any, t: float, path: str) -> str:
 def _cell_timing(sim: Any, run_s: float) -> dict[str, Any]:
     """Where the cell's wall time went (for ``forceskills bench``): MuJoCo's own
     step timer, the cell's read()/write() time and the program's run (its control
-    loop, ``run_s``; the scene's set-up is outside it), all in s."""
+    loop, ``run_s``; the scene's set-up is outside it), all in s; and MuJoCo's
+    timers of a step's stages, µs per step (``physics_us_per_step``)."""
     plant = sim.plant
     if not hasattr(plant, "physics_time"):
         return {}
     physics_s, steps = plant.physics_time()
-    return {"physics_s": physics_s, "physics_steps": steps, "cell_s": float(sim.cell.wall_time), "run_s": run_s}
+    out: dict[str, Any] = {"physics_s": physics_s, "physics_steps": steps, "cell_s": float(sim.cell.wall_time),
+                           "run_s": run_s}
+    stages = getattr(plant, "physics_stages", None)
+    if callable(stages) and steps:
+        out["physics_us_per_step"] = {k: 1e6 * v / steps for k, v in stages().items()}
+    return out
 
 
 def _viewer(sim: Any, options: RunOptions) -> tuple[Callable[[], None], Callable[[], None] | None]:

@@ -45,6 +45,17 @@ from forceskills.hal import Health, Measurement
 from forceskills.sim import servo_kernels as _k
 from forceskills.sim.noise import with_noise
 
+_T = mujoco.mjtTimer
+#: MuJoCo's timers of a step's stages (``mj_step`` = forward + integrator; forward = position
+#: (kinematics, inertia, collision, constraint rows) + velocity + actuation + constraint solver)
+PHYSICS_STAGES: dict[str, mujoco.mjtTimer] = {
+    "step": _T.mjTIMER_STEP, "position": _T.mjTIMER_POSITION, "kinematics": _T.mjTIMER_POS_KINEMATICS,
+    "inertia": _T.mjTIMER_POS_INERTIA, "collision": _T.mjTIMER_POS_COLLISION,
+    "broad_phase": _T.mjTIMER_COL_BROAD, "narrow_phase": _T.mjTIMER_COL_NARROW,
+    "constraint_rows": _T.mjTIMER_POS_MAKE, "velocity": _T.mjTIMER_VELOCITY, "actuation": _T.mjTIMER_ACTUATION,
+    "constraint_solver": _T.mjTIMER_CONSTRAINT, "integrator": _T.mjTIMER_ADVANCE,
+}
+
 
 class ReferencePath(str, Enum):
     """How the servo interpolates one period of references."""
@@ -329,4 +340,11 @@ class MujocoArmPlant:
         """MuJoCo's own step timer: (seconds, steps) so far."""
         t = self.data.timer[int(mujoco.mjtTimer.mjTIMER_STEP)]
         return float(t.duration), int(t.number)
+
+    def physics_stages(self) -> dict[str, float]:
+        """MuJoCo's own timers of a step's stages, seconds so far (``PHYSICS_STAGES``: collision with
+        its broad and narrow phases, the constraint solver, the rest of the position stage, velocity,
+        actuation, the integrator)."""
+        timers = self.data.timer
+        return {name: float(timers[int(t)].duration) for name, t in PHYSICS_STAGES.items()}
 
