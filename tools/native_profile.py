@@ -46,6 +46,8 @@ def classify(leaf: str) -> str:
     where = m.group(1) if m else ""
     if re.search(r"\.py:\d+$", where) or where.startswith("<frozen"):
         return "python (interpreter)"
+    if leaf.startswith("daqp_"):  # DAQP's C, built with its sources' names instead of its library's
+        return "daqp"
     if where in ("", "?") and re.match(r"0x[0-9a-f]+\b", leaf.strip()):
         return "<jit>"
     name = where.split("/")[-1]

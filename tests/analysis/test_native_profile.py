@@ -23,7 +23,12 @@ RAW = "\n".join([
     # numba's dispatcher unboxing an argument: an address above a NumPy leaf is glue
     _WRITE + ";0x7efd0d1ba069 (?);PyArray_MultiplyList "
     "(numpy/_core/_multiarray_umath.cpython-311-x86_64-linux-gnu.so) 7",
-    _LOOP + ";step (forceskills/control/controller.py:500) 12",
+    _LOOP + ";step (forceskills/control/controller.py:500) 2",
+    # DAQP's frames carry its sources' names, not its library's: its daqp_ functions and what they call
+    _LOOP + ";step (forceskills/control/controller.py:530);PyCFuncPtr_call (_ctypes.c:4201);"
+    "daqp_update_ldp (utils.c:346);update_LDL_add (factorization.c:20) 5",
+    # ctypes' own marshalling is glue
+    _LOOP + ";step (forceskills/control/controller.py:530);PyCFuncPtr_call (_ctypes.c:4201) 5",
     _LOOP + ";step (forceskills/control/controller.py:510);update (ruckig.cpython-311-x86_64-linux-gnu.so) 6",
     _LOOP + ";step (forceskills/control/controller.py:520);ufunc_generic_fastcall "
     "(numpy/_core/_multiarray_umath.cpython-311-x86_64-linux-gnu.so) 2",
@@ -42,16 +47,18 @@ def _run(tmp_path: Path, text: str, *args: str) -> subprocess.CompletedProcess[s
 def test_the_samples_under_the_root_split_into_the_libraries_work_and_the_glue(tmp_path: Path) -> None:
     out = _run(tmp_path, RAW, "--root", "_loop", "--part", "write", "--part", "step")
     assert out.returncode == 0, out.stderr
-    # 100 samples under the root; work: MuJoCo 50 + 10, the kernel 8, Ruckig 6 = 74
-    assert "100 samples under _loop; the libraries' own work 74.0 %, glue 26.0 %" in out.stdout
+    # 100 samples under the root; work: MuJoCo 50 + 10, the kernel 8, Ruckig 6, DAQP 5 = 79
+    assert "100 samples under _loop; the libraries' own work 79.0 %, glue 21.0 %" in out.stdout
+    assert "| daqp | 5.0 % | DAQP (QP) |" in out.stdout
     assert "| libmujoco.so | 60.0 % | MuJoCo (physics) |" in out.stdout
     assert "| _functions | 5.0 % | glue |" in out.stdout
     assert "| <jit> | 8.0 % | numba kernels" in out.stdout
     assert "| _multiarray_umath | 9.0 % | glue |" in out.stdout
-    assert "| python (interpreter) | 12.0 % | glue |" in out.stdout
-    # write: 80 samples, of which MuJoCo's 60 and the kernel's 8; step: 20, of which Ruckig's 6
+    assert "| python (interpreter) | 2.0 % | glue |" in out.stdout
+    assert "| _ctypes.c:4201 | 5.0 % | glue |" in out.stdout
+    # write: 80 samples, of which MuJoCo's 60 and the kernel's 8; step: 20, of which Ruckig's 6 and DAQP's 5
     assert "| write | 80.0 % | 68.0 % |" in out.stdout
-    assert "| step | 20.0 % | 6.0 % |" in out.stdout
+    assert "| step | 20.0 % | 11.0 % |" in out.stdout
 
 
 def test_bad_input_is_one_line_and_exit_2(tmp_path: Path) -> None:
