@@ -336,6 +336,12 @@ def _print(report: dict[str, Any]) -> None:
                       f"{val['physics_steps'] // max(1, val['cycles'])}) {b['physics_mj_step']:.0f} + cell Python "
                       f"{b['cell_python']:.0f} + controller/executor/recorder {b['controller_executor_recorder']:.0f};"
                       f" physics alone bounds the factor at {val['real_time_factor_bound_by_physics']:.1f}")
+            st = val.get("physics_us_per_step")
+            if st:
+                rest = st["step"] - st["collision"] - st["constraint_solver"]
+                print(f"  one mj_step {st['step']:.1f} us: collision {st['collision']:.1f} (broad phase "
+                      f"{st['broad_phase']:.1f}, narrow {st['narrow_phase']:.1f}), constraint solver "
+                      f"{st['constraint_solver']:.1f}, the rest {rest:.1f}")
         elif key.startswith(("pipette", "campaign")):
             print(f"{key}: {val}")
 
