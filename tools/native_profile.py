@@ -4,8 +4,8 @@
     python tools/native_profile.py run.raw [--root Executor._loop] [--part MujocoArmPlant.write ...]
 
 Only samples whose stack contains ``--root`` count. A sample's leaf frame is the code the CPU was
-in: a native library (MuJoCo, Pinocchio, Ruckig, OpenBLAS, libm), a numba kernel (JIT code has no
-library: an address alone), or the glue around them (the interpreter running Python, NumPy's array
+in: a native library (MuJoCo, Pinocchio, Ruckig, DAQP, OpenBLAS, libm), a numba kernel (JIT code has
+no library: an address alone), or the glue around them (the interpreter running Python, NumPy's array
 and ufunc machinery, the bindings, libc). A leaf called by a library's own code below the last Python
 frame (MuJoCo's memcpy in libc) is that library's. The first table is the share of each library; the second,
 per ``--part`` (a Python function under the root, counted where it is on the stack), the share of
@@ -41,7 +41,8 @@ def work_label(lib: str) -> str | None:
 
 
 def classify(leaf: str) -> str:
-    """The library of a leaf frame: ``python``, ``<jit>``, or the shared object's short name."""
+    """The library of one frame: ``python (interpreter)``, ``daqp``, ``<jit>``, or the shared
+    object's short name (a frame with a C source location keeps that location)."""
     m = re.search(r"\(([^()]*)\)$", leaf)
     where = m.group(1) if m else ""
     if re.search(r"\.py:\d+$", where) or where.startswith("<frozen"):

@@ -342,9 +342,9 @@ class MujocoArmPlant:
         return float(t.duration), int(t.number)
 
     def physics_stages(self) -> dict[str, float]:
-        """MuJoCo's own timers of a step's stages, seconds so far (``PHYSICS_STAGES``: collision with
-        its broad and narrow phases, the constraint solver, the rest of the position stage, velocity,
-        actuation, the integrator)."""
+        """MuJoCo's own timers of a step's stages, seconds so far (``PHYSICS_STAGES``: the position
+        stage with its kinematics, inertia, collision (broad and narrow phases) and constraint rows;
+        velocity, actuation, the constraint solver, the integrator; and the whole step)."""
         timers = self.data.timer
         return {name: float(timers[int(t)].duration) for name, t in PHYSICS_STAGES.items()}
 
