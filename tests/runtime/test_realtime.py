@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import gc
+import math
 import os
 
 import pytest
@@ -98,6 +99,8 @@ def test_the_bench_loop_and_memory_runs_report_their_keys() -> None:
     assert set(r) >= {"median_us", "p99_us", "p999_us", "max_us", "overrun_fraction"}
     assert r["cycles"] + r["missed_periods"] >= 250 and 0.0 <= r["overrun_fraction"] <= 1.0
     assert r["qp_failures"] == 0 and r["realtime"] == {"gc": "freeze"}
+    # what took the CPU from the loop, counted over the run (the host's steal where /proc/stat has it)
+    assert r["involuntary_switches"] >= 0 and (math.isnan(r["host_steal_ms"]) or r["host_steal_ms"] >= 0.0)
     m = bench_memory(2000)
     assert m["cycles"] == 2000 and m["rss_end_mb"] > 0 and abs(m["rss_growth_mb"]) < 50
 

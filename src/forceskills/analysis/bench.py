@@ -315,6 +315,9 @@ def _print(report: dict[str, Any]) -> None:
                   f"max {r['max_us']:.0f}, overruns {100 * r['overrun_fraction']:.3f} % (target p99.9 < 1000 us, "
                   f"overruns < 0.1 %: {'met' if ok else 'NOT met'})"
                   f"{'; ' + str(r['realtime']) if r['realtime'] else ''}")
+            if r.get("host_steal_ms") or r.get("involuntary_switches"):
+                print(f"  taken from the loop: {r['host_steal_ms']:.0f} ms by the hypervisor (steal), "
+                      f"{r['involuntary_switches']} involuntary switches in this guest")
     mem = report.get("memory")
     if mem:
         g = mem["rss_growth_mb"]
