@@ -464,9 +464,8 @@ def _cell_timing(sim: Any, run_s: float) -> dict[str, Any]:
     physics_s, steps = plant.physics_time()
     out: dict[str, Any] = {"physics_s": physics_s, "physics_steps": steps, "cell_s": float(sim.cell.wall_time),
                            "run_s": run_s}
-    stages = getattr(plant, "physics_stages", None)
-    if callable(stages) and steps:
-        out["physics_us_per_step"] = {k: 1e6 * v / steps for k, v in stages().items()}
+    if steps:  # (the plant that keeps MuJoCo's step timer keeps its stages' too)
+        out["physics_us_per_step"] = {k: 1e6 * v / steps for k, v in plant.physics_stages().items()}
     return out
 
 
