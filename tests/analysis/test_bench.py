@@ -80,3 +80,37 @@ def test_run_bench_reports_the_ratios_on_medians_and_on_5th_percentiles() -> Non
         for stat, suffix in (("median", ""), ("p5", "_p5")):
             assert rep[f"ratio_{arm}_to_mink{suffix}"] == pytest.approx(
                 rep[arm]["cycle_us"][stat] / rep["mink_single_arm"]["cycle_us"][stat])
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--report", "/nonexistent-dir-of-forceskills/bench.json"], "--report: directory"),
+    (["--report", "bench.txt"], "--report: '.txt' is not a known extension"),
+    (["--pipette-runs", "-1"], "--pipette-runs must be >= 0"),
+    (["--cycles", "99"], "--cycles must be at least 100"),
+    (["--loop-seconds", "nan"], "--loop-seconds must be >= 0"),
+    (["--memory-cycles", "-5"], "--memory-cycles must be >= 0"),
+    (["--cpu", "-1"], "cpu must be a core number >= 0"),
+    (["--priority", "100"], "priority must be a SCHED_FIFO priority from 1 to 99"),
+])
+def test_bad_bench_input_is_one_line_and_exit_2_before_anything_runs(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], argv: list[str], message: str) -> None:
+    """A bench takes minutes: a report it could not write, found only at the end, would lose them all."""
+    import forceskills.analysis.bench as bench
+    from forceskills.cli import main
+
+    def must_not_run(*_a: object, **_k: object) -> dict:
+        raise AssertionError("a benchmark ran before the input was checked")
+
+    monkeypatch.setattr(bench, "run_bench", must_not_run)
+    assert main(["bench", *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+
+
+def test_pipette_runs_0_skips_the_pipette(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``--pipette-runs 0`` skips the full runs, as ``--loop-seconds 0`` and ``--memory-cycles 0`` skip theirs."""
+    def must_not_run(*_a: object, **_k: object) -> dict:
+        raise AssertionError("the pipette ran")
+
+    monkeypatch.setattr(scenarios, "run_scenario", must_not_run)
+    assert bench_pipette(argparse.Namespace(pipette_runs=0)) == {}

@@ -41,6 +41,17 @@ def test_pinning_is_applied_and_restored() -> None:
     assert os.sched_getaffinity(0) == before
 
 
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity"), reason="Linux only")
+def test_a_core_this_process_cannot_run_on_is_refused_by_name_and_nothing_changes() -> None:
+    before = os.sched_getaffinity(0)
+    cpu = max(before) + 1
+    with RealtimeSection(RealtimeOptions(cpu=cpu)) as rt:
+        assert rt.applied["cpu"] == (f"refused: core {cpu} is not one of this process's cores "
+                                     f"({', '.join(str(c) for c in sorted(before))})")
+        assert os.sched_getaffinity(0) == before
+    assert os.sched_getaffinity(0) == before
+
+
 def test_a_refused_priority_is_reported_not_raised(monkeypatch: pytest.MonkeyPatch) -> None:
     def refuse(*a: object) -> None:
         raise PermissionError(1, "Operation not permitted")

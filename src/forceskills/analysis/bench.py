@@ -353,6 +353,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from forceskills.analysis.bench_loop import bench_loop_1khz, bench_memory
     from forceskills.errors import ConfigError
     from forceskills.runtime.realtime import RealtimeOptions
+    from forceskills.scenarios.outputs import check_path
 
     if args.cycles < 100:
         raise ConfigError("--cycles must be at least 100")
@@ -360,7 +361,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         raise ConfigError("--loop-seconds must be >= 0")
     if args.memory_cycles < 0:
         raise ConfigError("--memory-cycles must be >= 0")
+    if args.pipette_runs < 0:
+        raise ConfigError("--pipette-runs must be >= 0")
     rt = RealtimeOptions(cpu=args.cpu, priority=args.priority)
+    if args.report:  # checked before minutes of benchmarks, not when their report is written
+        check_path("--report", args.report, (".json",))
     report = run_bench(args.cycles)
     if args.loop_seconds > 0:
         print(f"  1 kHz loop, {args.loop_seconds:g} s idle and {args.loop_seconds:g} s under a CPU burner...",
@@ -387,7 +392,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--cycles", type=int, default=5000, help="timed cycles per benchmark (default 5000)")
     b.add_argument("--report", metavar="FILE.json", help="write the JSON report")
     b.add_argument("--pipette-runs", type=int, default=1, metavar="N",
-                   help="full pipette runs for the real-time factor (median reported; default 1)")
+                   help="full pipette runs for the real-time factor (median reported; default 1; 0 skips them)")
     b.add_argument("--loop-seconds", type=float, default=20.0, metavar="S",
                    help="length of each 1 kHz loop run, idle and loaded (default 20; 0 skips it)")
     b.add_argument("--memory-cycles", type=int, default=200_000, metavar="N",
@@ -410,7 +415,9 @@ def bench_pipette(args: argparse.Namespace) -> dict[str, Any]:
     cycle (controller, executor, the run's recorder with the true wrench)."""
     from forceskills.scenarios import run_scenario
 
-    n = max(1, int(getattr(args, "pipette_runs", 1) or 1))
+    n = int(getattr(args, "pipette_runs", 1))
+    if n <= 0:
+        return {}
     runs: list[dict[str, Any]] = []
     for k in range(n):
         print(f"  pipette run {k + 1}/{n} for the real-time factor...", flush=True)

@@ -100,6 +100,10 @@ class RealtimeSection:
             return "not supported on this OS"
         try:
             self._affinity = set(os.sched_getaffinity(0))
+            if cpu not in self._affinity:  # the OS would only say 'Invalid argument'
+                self._affinity = None
+                return (f"refused: core {cpu} is not one of this process's cores "
+                        f"({', '.join(str(c) for c in sorted(os.sched_getaffinity(0)))})")
             os.sched_setaffinity(0, {cpu})
         except OSError as exc:
             self._affinity = None
