@@ -114,3 +114,31 @@ def test_pipette_runs_0_skips_the_pipette(monkeypatch: pytest.MonkeyPatch) -> No
 
     monkeypatch.setattr(scenarios, "run_scenario", must_not_run)
     assert bench_pipette(argparse.Namespace(pipette_runs=0)) == {}
+
+
+def test_an_interrupted_bench_keeps_what_finished(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+                                                  tmp_path) -> None:
+    """Ctrl-C in the 1 kHz loop: the cycle figures measured before it are printed and written, the
+    report says where it stopped, one line says so, exit 130; nothing after it runs."""
+    import json
+
+    import forceskills.analysis.bench as bench
+    import forceskills.analysis.bench_loop as bench_loop
+    from forceskills.cli import main
+
+    def interrupted(*_a: object, **_k: object) -> dict:
+        raise KeyboardInterrupt
+
+    def must_not_run(*_a: object, **_k: object) -> dict:
+        raise AssertionError("a benchmark ran after the interruption")
+
+    monkeypatch.setattr(bench, "run_bench", lambda n: {"machine": {"python": "3"}, "single_arm": {"skipped": "x"}})
+    monkeypatch.setattr(bench_loop, "bench_loop_1khz", interrupted)
+    monkeypatch.setattr(bench_loop, "bench_memory", must_not_run)
+    monkeypatch.setattr(bench, "EXTRA_BENCHES", [("the pipette runs", must_not_run)])
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--loop-seconds", "1", "--report", str(out)]) == 130
+    rep = json.loads(out.read_text())
+    assert rep == {"machine": {"python": "3"}, "single_arm": {"skipped": "x"}, "interrupted_during": "the 1 kHz loop"}
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["forceskills: bench interrupted during the 1 kHz loop; the report holds what finished before it"]

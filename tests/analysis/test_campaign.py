@@ -512,7 +512,7 @@ def test_bench_campaign_reports_trials_per_minute(monkeypatch: pytest.MonkeyPatc
     assert out["workers_1"] > 0 and out["workers_2"] > 0
     from forceskills.analysis import bench
 
-    assert any(getattr(f, "__name__", "") == "bench_campaign" for f in bench.EXTRA_BENCHES)
+    assert any(getattr(f, "__name__", "") == "bench_campaign" for _, f in bench.EXTRA_BENCHES)
 
 
 # ------------------------------------------------------------- statistics

@@ -29,6 +29,7 @@ import gc
 import json
 import math
 import platform
+import sys
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -366,25 +367,37 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     rt = RealtimeOptions(cpu=args.cpu, priority=args.priority)
     if args.report:  # checked before minutes of benchmarks, not when their report is written
         check_path("--report", args.report, (".json",))
-    report = run_bench(args.cycles)
-    if args.loop_seconds > 0:
-        print(f"  1 kHz loop, {args.loop_seconds:g} s idle and {args.loop_seconds:g} s under a CPU burner...",
-              flush=True)
-        report["loop_1khz"] = bench_loop_1khz(args.loop_seconds, rt)
-    if args.memory_cycles > 0:
-        print(f"  memory over {args.memory_cycles} cycles...", flush=True)
-        report["memory"] = bench_memory(args.memory_cycles)
-    for extra in EXTRA_BENCHES:
-        report.update(extra(args))
+    report: dict[str, Any] = {}
+    part = "the controller cycles"
+    try:
+        report.update(run_bench(args.cycles))
+        if args.loop_seconds > 0:
+            part = "the 1 kHz loop"
+            print(f"  1 kHz loop, {args.loop_seconds:g} s idle and {args.loop_seconds:g} s under a CPU burner...",
+                  flush=True)
+            report["loop_1khz"] = bench_loop_1khz(args.loop_seconds, rt)
+        if args.memory_cycles > 0:
+            part = "the memory run"
+            print(f"  memory over {args.memory_cycles} cycles...", flush=True)
+            report["memory"] = bench_memory(args.memory_cycles)
+        for part, extra in EXTRA_BENCHES:
+            report.update(extra(args))
+    except KeyboardInterrupt:  # what finished is kept: printed and, with --report, written
+        report["interrupted_during"] = part
     _print(report)
     if args.report:
         Path(args.report).write_text(json.dumps(report, indent=2))
         print(f"report written to {args.report}")
+    if "interrupted_during" in report:
+        print(f"forceskills: bench interrupted during {part}; "
+              f"{'the report holds' if args.report else 'above is'} what finished before it", file=sys.stderr)
+        return 130
     return 0
 
 
-#: further benchmarks contributed by other modules: each returns report keys
-EXTRA_BENCHES: list[Callable[[argparse.Namespace], dict[str, Any]]] = []
+#: further benchmarks contributed by other modules, in the order they run: (what it is, as
+#: "interrupted during ..." says it; a function that returns report keys)
+EXTRA_BENCHES: list[tuple[str, Callable[[argparse.Namespace], dict[str, Any]]]] = []
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -404,7 +417,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 from forceskills.analysis.campaign.throughput import bench_campaign as _bench_campaign  # noqa: E402
 
-EXTRA_BENCHES.append(_bench_campaign)
+EXTRA_BENCHES.append(("the campaign throughput", _bench_campaign))
 
 
 def bench_pipette(args: argparse.Namespace) -> dict[str, Any]:
@@ -457,4 +470,4 @@ def bench_pipette(args: argparse.Namespace) -> dict[str, Any]:
     return {"pipette": out}
 
 
-EXTRA_BENCHES.insert(0, bench_pipette)
+EXTRA_BENCHES.insert(0, ("the pipette runs", bench_pipette))
