@@ -193,6 +193,30 @@ def test_wrench_estimator_pseudo_inverse_and_blocks() -> None:
     assert np.isnan(partial.estimate(J, r)[6:]).all()
 
 
+def test_an_exactly_singular_block_gives_nan_not_an_exception() -> None:
+    """A Panda at q = 0 has an exactly singular 6 x 7 J (A Aᵀ's pivot is 0): LAPACK's solve fails.
+    The estimate of that block is NaN (the cell's wrench is then unknown, and the safety layer acts
+    on it: docs/safety.md), nothing is raised or printed in the loop, and the blocks before it keep
+    their values. The next J that is regular again gives the estimate again."""
+    import warnings
+
+    rng = np.random.default_rng(1)
+    J = np.zeros((12, 14))
+    J[:6, 7:] = rng.normal(size=(6, 7))
+    J[6:11, :5] = np.eye(5)  # the second block's sixth row is 0: rank 5
+    mu = rng.normal(size=12)
+    r = J.T @ mu
+    est = WrenchEstimator(12, 14, [WrenchBlock(tuple(range(6)), tuple(range(7, 14))),
+                                   WrenchBlock(tuple(range(6, 12)), tuple(range(7)))])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        got = est.estimate(J, r).copy()
+    np.testing.assert_allclose(got[:6], mu[:6], atol=1e-10)
+    assert np.isnan(got[6:]).all()
+    J[11, :7] = rng.normal(size=7)
+    np.testing.assert_allclose(est.estimate(J, J.T @ mu), mu, atol=1e-10)
+
+
 @pytest.mark.mujoco
 def test_cell_task_jacobian_is_the_controllers() -> None:
     """The wrench source's J (its own workspace, the same task definitions) is the controller's."""

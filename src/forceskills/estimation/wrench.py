@@ -35,6 +35,13 @@ import numpy as np
 
 from forceskills.errors import ConfigError
 
+try:  # np.linalg.solve's own kernel, without its wrapper (see WrenchEstimator._factor)
+    from numpy.linalg import _umath_linalg
+
+    _SOLVE = _umath_linalg.solve
+except (ImportError, AttributeError):  # pragma: no cover - a NumPy that moved it: its public solve
+    _SOLVE = None
+
 
 @dataclass(frozen=True)
 class WrenchBlock:
@@ -97,7 +104,13 @@ class WrenchEstimator:
         return cls(m, n, [WrenchBlock(tuple(range(m)), cols)], damping)
 
     def _factor(self, J: np.ndarray) -> None:
-        """P_b = (A_b A_bᵀ + λ² I)⁻¹ A_b per block, so that µ_b = P_b r_b."""
+        """P_b = (A_b A_bᵀ + λ² I)⁻¹ A_b per block, so that µ_b = P_b r_b.
+
+        The solve is NumPy's own LAPACK kernel, the one ``np.linalg.solve`` calls, written into
+        P: the same bits without the wrapper's checks and allocation. A block whose A A_ᵀ is
+        exactly singular (a pivot of 0: a Panda at q = 0) gets P = NaN, so its µ is NaN (the
+        wrench unknown, which the safety layer acts on), where ``np.linalg.solve`` would raise
+        inside the control loop."""
         lam2 = self.damping ** 2
         for g in self._groups:
             for i, b in enumerate(g.blocks):
@@ -105,7 +118,15 @@ class WrenchEstimator:
             np.matmul(g.A, g.A.transpose(0, 2, 1), out=g.AAt)
             if lam2 > 0:
                 g.AAt += lam2 * g.eye
-            g.P[...] = np.linalg.solve(g.AAt, g.A)
+            if _SOLVE is not None:
+                with np.errstate(invalid="ignore", over="ignore", divide="ignore", under="ignore"):
+                    _SOLVE(g.AAt, g.A, signature="dd->d", out=g.P)
+            else:  # pragma: no cover - see _SOLVE
+                for i in range(len(g.blocks)):
+                    try:
+                        g.P[i] = np.linalg.solve(g.AAt[i], g.A[i])
+                    except np.linalg.LinAlgError:
+                        g.P[i] = np.nan
         self._J[:, :] = J
 
     def estimate(self, J: np.ndarray, r: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
