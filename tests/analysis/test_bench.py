@@ -32,6 +32,7 @@ def test_pipette_bench_splits_the_cycle_into_physics_cell_and_the_rest(monkeypat
     assert b["total"] * out["cycles"] * 1e-6 + out["setup_and_report_s"] == pytest.approx(out["wall_time_s"])
     assert out["real_time_factor_loop"] > out["real_time_factor"]
     assert out["target_real_time_factor"] == 10.0
+    assert out["involuntary_switches"] >= 0 and not out["host_steal_ms"] < 0.0  # what took the CPU (nan: none)
     # MuJoCo's stages of a step, in µs per step: its step timer is the split's physics over the steps
     st = out["physics_us_per_step"]
     assert st["step"] * out["physics_steps"] == pytest.approx(b["physics_mj_step"] * out["cycles"])

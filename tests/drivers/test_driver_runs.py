@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import signal
 import subprocess
@@ -151,6 +152,14 @@ def test_driver_keys_are_refused_for_a_simulated_robot(capsys) -> None:
     assert "egm_loss: does not apply to robot=yumi" in capsys.readouterr().err
 
 
+def _assert_cpu_taken(m: dict) -> None:
+    """What took the CPU from the loop over the program (docs/realtime.md): the host's steal (null in
+    the strict JSON where /proc/stat has none) and this process's involuntary switches."""
+    steal = m["host_steal_ms"]
+    assert steal is None or math.isnan(steal) or steal >= 0.0
+    assert isinstance(m["involuntary_switches"], int) and m["involuntary_switches"] >= 0
+
+
 def test_the_loop_can_be_pinned_to_a_core_through_a_driver_and_the_core_is_given_back(capsys) -> None:
     """``loop_cpu`` pins the program's loop (the report says what took effect); the process's cores are
     restored after the run. The priority is asked for only where the process may have it."""
@@ -160,6 +169,7 @@ def test_the_loop_can_be_pinned_to_a_core_through_a_driver_and_the_core_is_given
     report, _ = _run("peg-in-hole", {**LOCKSTEP, "max_time_s": 0.2, "loop_cpu": core, "loop_priority": prio})
     applied = report["metrics"]["loop_realtime"]
     assert f"core {core}" in applied and ("SCHED_FIFO 10" in applied if prio else "priority" not in applied)
+    _assert_cpu_taken(report["metrics"])
     assert os.sched_getaffinity(0) == before
     assert main(["run", "pipette", "--set", "loop_cpu=0"]) == 2
     assert "loop_cpu: does not apply to robot=yumi" in capsys.readouterr().err
@@ -319,7 +329,8 @@ def test_franky_sim_peg_in_hole_from_the_command_line(tmp_path) -> None:
     m = r["metrics"]
     print("\nfranky-sim:", {k: m[k] for k in ("inserted", "insertion_depth_mm", "peak_force_N", "tick_work_median_ms",
                                               "tick_work_p99_ms", "tick_work_p99_9_ms", "tick_work_max_ms",
-                                              "ticks_missed", "lowest_success_rate")}, r["load_average"])
+                                              "ticks_missed", "lowest_success_rate", "host_steal_ms",
+                                              "involuntary_switches")}, r["load_average"])
     log = out.stdout[-2000:] + out.stderr[-2000:]
     assert "Traceback" not in out.stderr and r["params"]["wrench"] == "sensorless"
     if m["fault"]:  # the link's real time failed on this machine: the fail-safe path, named
@@ -330,6 +341,7 @@ def test_franky_sim_peg_in_hole_from_the_command_line(tmp_path) -> None:
     for k in ("tick_work_median_ms", "tick_work_p99_ms", "tick_work_p99_9_ms", "tick_work_max_ms", "ticks_missed",
               "lowest_success_rate", "insertion_depth_mm", "peak_force_N"):
         assert isinstance(m[k], (int, float)), k
+    _assert_cpu_taken(m)
     assert r["truth"]["inserted"] == m["inserted"]
     if not m["fault"]:
         assert out.returncode == (0 if m["inserted"] else 1), log

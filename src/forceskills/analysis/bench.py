@@ -340,6 +340,9 @@ def _print(report: dict[str, Any]) -> None:
                       f"{val['physics_steps'] // max(1, val['cycles'])}) {b['physics_mj_step']:.0f} + cell Python "
                       f"{b['cell_python']:.0f} + controller/executor/recorder {b['controller_executor_recorder']:.0f};"
                       f" physics alone bounds the factor at {val['real_time_factor_bound_by_physics']:.1f}")
+            if val.get("host_steal_ms") or val.get("involuntary_switches"):
+                print(f"  taken from the run: {val['host_steal_ms']:.0f} ms by the hypervisor (steal, all CPUs), "
+                      f"{val['involuntary_switches']} involuntary switches in this guest")
             st = val.get("physics_us_per_step")
             if st:
                 rest = st["step"] - st["collision"] - st["constraint_solver"]
@@ -426,6 +429,7 @@ def bench_pipette(args: argparse.Namespace) -> dict[str, Any]:
     physics steps (its own timer), the rest of the cell's read()/write() (servo
     loop, measurement, observer, wrench estimate), and everything else per
     cycle (controller, executor, the run's recorder with the true wrench)."""
+    from forceskills.runtime.realtime import CpuTaken
     from forceskills.scenarios import run_scenario
 
     n = int(getattr(args, "pipette_runs", 1))
@@ -434,9 +438,9 @@ def bench_pipette(args: argparse.Namespace) -> dict[str, Any]:
     runs: list[dict[str, Any]] = []
     for k in range(n):
         print(f"  pipette run {k + 1}/{n} for the real-time factor...", flush=True)
-        t0 = time.perf_counter()
+        t0, taken0 = time.perf_counter(), CpuTaken.now()
         rep = run_scenario("pipette", {})
-        wall = time.perf_counter() - t0
+        wall, taken = time.perf_counter() - t0, CpuTaken.now().since(taken0)
         timing = rep.get("cell_timing") or {}
         physics = timing.get("physics_s") if timing.get("physics_steps") else None
         steps = int(timing.get("physics_steps", 0))
@@ -444,7 +448,9 @@ def bench_pipette(args: argparse.Namespace) -> dict[str, Any]:
         sim = float(rep["sim_time_s"])
         run: dict[str, Any] = {"real_time_factor": sim / wall, "sim_time_s": sim, "wall_time_s": wall,
                                "assembled": rep["metrics"].get("assembled"), "cycles": cycles,
-                               "controller_cycle_us": rep["controller"]["cycle_us"]}
+                               "controller_cycle_us": rep["controller"]["cycle_us"],
+                               # the host's steal over all this guest's CPUs: the run is not pinned
+                               **taken}
         if physics is not None:
             cell_wall = float(timing["cell_s"])
             loop = float(timing["run_s"])  # the control loop: the set-up and the report are outside

@@ -14,14 +14,12 @@
 from __future__ import annotations
 
 import math
-import os
-import resource
 import subprocess
 import sys
 import time
 from typing import Any
 
-from forceskills.runtime.realtime import PeriodicClock, RealtimeOptions, RealtimeSection
+from forceskills.runtime.realtime import CpuTaken, PeriodicClock, RealtimeOptions, RealtimeSection
 
 #: the burner: one process spinning on the CPU until it is killed
 _BURNER = "while True:\n    pass\n"
@@ -35,21 +33,6 @@ def rss_mb() -> float:
                 if line.startswith("VmRSS:"):
                     return float(line.split()[1]) / 1024.0
     except OSError:  # pragma: no cover - not Linux
-        pass
-    return math.nan
-
-
-def steal_s(cpu: int | None = None) -> float:
-    """Time the hypervisor ran something else while this guest's CPU (``cpu``, or all of them) wanted
-    to run, s so far (/proc/stat's steal column; nan where there is none)."""
-    label = "cpu" if cpu is None else f"cpu{cpu}"
-    try:
-        with open("/proc/stat") as f:
-            for line in f:
-                fields = line.split()
-                if fields and fields[0] == label and len(fields) > 8:
-                    return int(fields[8]) / os.sysconf("SC_CLK_TCK")
-    except (OSError, ValueError):  # pragma: no cover - not Linux
         pass
     return math.nan
 
@@ -85,7 +68,7 @@ def run_loop(seconds: float, options: RealtimeOptions | None = None, period_s: f
     times = CycleTimes(capacity=n, budget_s=period_s)
     fails = 0
     opts = options or RealtimeOptions()
-    steal0, usage0 = steal_s(opts.cpu), resource.getrusage(resource.RUSAGE_SELF)
+    taken0 = CpuTaken.now(opts.cpu)
     with RealtimeSection(opts) as rt:
         clock = PeriodicClock(period_s)
         for k in range(n):
@@ -98,7 +81,7 @@ def run_loop(seconds: float, options: RealtimeOptions | None = None, period_s: f
             cell.write(res.q_next, res.v_next)
             times.add(time.perf_counter() - start)
             rt.idle()
-    steal1, usage1 = steal_s(opts.cpu), resource.getrusage(resource.RUSAGE_SELF)
+    taken = CpuTaken.now(opts.cpu).since(taken0)
     st = times.stats_us()
     cycles = times.count + clock.missed
     return {"median_us": st["median"], "p99_us": st["p99"], "p999_us": st["p999"], "max_us": st["max"],
@@ -107,8 +90,7 @@ def run_loop(seconds: float, options: RealtimeOptions | None = None, period_s: f
             "realtime": dict(rt.applied), "idle_collections_freed": rt.idle_freed,
             # what took the CPU from the loop: the hypervisor (steal, of the loop's core when it has one; in
             # the kernel's clock ticks, 10 ms each on most systems) and this guest's scheduler
-            "host_steal_ms": 1e3 * (steal1 - steal0),
-            "involuntary_switches": usage1.ru_nivcsw - usage0.ru_nivcsw}
+            **taken}
 
 
 def bench_loop_1khz(seconds: float = 20.0, options: RealtimeOptions | None = None) -> dict[str, Any]:

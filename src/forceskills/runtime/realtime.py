@@ -13,12 +13,17 @@ A cycle that overruns is a missed packet on a robot. What a Python loop can do a
 * **Its own timing**: :class:`PeriodicClock` waits for the next period (sleep, then a short spin
   for the last ``spin_s``) and counts the periods the loop missed; the cycle durations go into a
   bounded :class:`~forceskills.runtime.timing.CycleTimes`.
+* **What took the CPU from it**: :class:`CpuTaken` reads the hypervisor's steal and this
+  process's involuntary context switches before and after a run, so that a late loop says
+  whether the machine, not the code, was the cause.
 """
 
 from __future__ import annotations
 
 import gc
+import math
 import os
+import resource
 import time
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -26,6 +31,42 @@ from typing import Any, Literal
 from forceskills.errors import ConfigError
 
 GcMode = Literal["freeze", "off", "normal"]
+
+
+def steal_s(cpu: int | None = None) -> float:
+    """Time the hypervisor ran something else while this guest's CPU (``cpu``, or all of them) wanted
+    to run, s so far (/proc/stat's steal column, in the kernel's clock ticks: 10 ms on most systems;
+    nan where there is none)."""
+    label = "cpu" if cpu is None else f"cpu{cpu}"
+    try:
+        with open("/proc/stat") as f:
+            for line in f:
+                fields = line.split()
+                if fields and fields[0] == label and len(fields) > 8:
+                    return int(fields[8]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError):  # pragma: no cover - not Linux
+        pass
+    return math.nan
+
+
+@dataclass(frozen=True)
+class CpuTaken:
+    """A reading of what had taken the CPU from this process so far: the hypervisor's steal (of
+    ``cpu``, or of all this guest's CPUs) and the process's involuntary context switches (its
+    threads preempted by this guest's scheduler). :meth:`since` gives the figures of an interval."""
+
+    cpu: int | None
+    steal_s: float
+    involuntary_switches: int
+
+    @classmethod
+    def now(cls, cpu: int | None = None) -> "CpuTaken":
+        return cls(cpu, steal_s(cpu), resource.getrusage(resource.RUSAGE_SELF).ru_nivcsw)
+
+    def since(self, start: "CpuTaken") -> dict[str, float | int]:
+        """``host_steal_ms`` and ``involuntary_switches`` from ``start`` to this reading."""
+        return {"host_steal_ms": 1e3 * (self.steal_s - start.steal_s),
+                "involuntary_switches": self.involuntary_switches - start.involuntary_switches}
 
 
 @dataclass

@@ -37,7 +37,7 @@ import numpy as np
 
 from forceskills.errors import ConfigError, ForceSkillsError
 from forceskills.hal import LinkFailure
-from forceskills.runtime.realtime import RealtimeOptions
+from forceskills.runtime.realtime import CpuTaken, RealtimeOptions
 from forceskills.scenarios.registry import Param, RunOptions, ScenarioOutcome
 
 FRANKA_ROBOTS = ("franky-sim", "franka")
@@ -464,9 +464,9 @@ def _run_egm(name: str, p: dict[str, Any], options: RunOptions, cell_keys: dict[
                 robot.connect()
             except LinkFailure as exc:
                 raise DriverLinkError(str(exc)) from None
-            t0 = time.perf_counter()
+            t0, taken0 = time.perf_counter(), CpuTaken.now(_loop_options(p).cpu)
             result = executor.run(max_time)
-            wall = time.perf_counter() - t0
+            wall, taken = time.perf_counter() - t0, CpuTaken.now(_loop_options(p).cpu).since(taken0)
             link = robot.stats()  # the program's link figures (before the holds that follow)
             end_tick = None
             if fake_run and side is not None:
@@ -503,6 +503,7 @@ def _run_egm(name: str, p: dict[str, Any], options: RunOptions, cell_keys: dict[
         metrics["final_joint_speed_rad_s"] = float(rows[-1, cols.index("speed_max_rad_s")])
     metrics["real_time_factor"] = float(result.time / wall) if wall > 0 else math.inf
     metrics["loop_realtime"] = _applied(result)
+    metrics.update(taken)  # what took the CPU from the loop over the program: the host's steal, preemption
     metrics["qp_failure_reasons"] = dict(result.failure_reasons)
     extra: dict[str, Any] = {
         "_plot": _plot_factory(name, p), "link": link, "fake": fake_stats,
@@ -623,10 +624,11 @@ def _run_franka(name: str, p: dict[str, Any], options: RunOptions) -> ScenarioOu
         controller = setup.controller
         rec = _Recorder(controller, lambda: -1, keep_q=True)
         max_time = float(p.get("max_time_s") or MAX_TIME[name])
-        t0 = time.perf_counter()
+        realtime = _loop_options(p)
+        t0, taken0 = time.perf_counter(), CpuTaken.now(realtime.cpu)
         result, fault = run_program(program, cell, max_time, rec.hook(options, max_time, cell.ts),
-                                    realtime=_loop_options(p))
-        wall = time.perf_counter() - t0
+                                    realtime=realtime)
+        wall, taken = time.perf_counter() - t0, CpuTaken.now(realtime.cpu).since(taken0)
         if setup.truth is not None and setup.server is not None and setup.server.alive():
             try:
                 truth = setup.truth.truth()
@@ -655,6 +657,7 @@ def _run_franka(name: str, p: dict[str, Any], options: RunOptions) -> ScenarioOu
         "real_time_factor": float(result.time / wall) if wall > 0 else math.inf,
         "qp_failure_reasons": dict(result.failure_reasons),
         "loop_realtime": _applied(result),
+        **taken,  # what took the CPU from the loop over the program: the host's steal, preemption
     })
     s = rec.series(None, tuple(controller.robot.joint_names))
     # franky-sim: the truth must agree that the peg is in; a real arm has only the program's word
