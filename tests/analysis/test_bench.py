@@ -133,13 +133,15 @@ def test_an_interrupted_bench_keeps_what_finished(monkeypatch: pytest.MonkeyPatc
     def must_not_run(*_a: object, **_k: object) -> dict:
         raise AssertionError("a benchmark ran after the interruption")
 
-    monkeypatch.setattr(bench, "run_bench", lambda n: {"machine": {"python": "3"}, "single_arm": {"skipped": "x"}})
+    monkeypatch.setattr(bench, "run_bench", lambda n: {"machine": {"python": "3"}, "single_arm": {"skipped": "x"},
+                                                       "p5": float("nan")})
     monkeypatch.setattr(bench_loop, "bench_loop_1khz", interrupted)
     monkeypatch.setattr(bench_loop, "bench_memory", must_not_run)
     monkeypatch.setattr(bench, "EXTRA_BENCHES", [("the pipette runs", must_not_run)])
     out = tmp_path / "bench.json"
     assert main(["bench", "--loop-seconds", "1", "--report", str(out)]) == 130
-    rep = json.loads(out.read_text())
-    assert rep == {"machine": {"python": "3"}, "single_arm": {"skipped": "x"}, "interrupted_during": "the 1 kHz loop"}
+    rep = json.loads(out.read_text(), parse_constant=lambda c: pytest.fail(f"{c} in a strict JSON report"))
+    assert rep == {"machine": {"python": "3"}, "single_arm": {"skipped": "x"}, "p5": None,
+                   "interrupted_during": "the 1 kHz loop"}
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["forceskills: bench interrupted during the 1 kHz loop; the report holds what finished before it"]

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import gc
-import json
 import math
 import platform
 import sys
@@ -358,6 +357,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from forceskills.errors import ConfigError
     from forceskills.runtime.realtime import RealtimeOptions
     from forceskills.scenarios.outputs import check_path
+    from forceskills.scenarios.registry import report_json
 
     if args.cycles < 100:
         raise ConfigError("--cycles must be at least 100")
@@ -383,13 +383,14 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             part = "the memory run"
             print(f"  memory over {args.memory_cycles} cycles...", flush=True)
             report["memory"] = bench_memory(args.memory_cycles)
-        for part, extra in EXTRA_BENCHES:
+        for name, extra in EXTRA_BENCHES:
+            part = name
             report.update(extra(args))
     except KeyboardInterrupt:  # what finished is kept: printed and, with --report, written
         report["interrupted_during"] = part
     _print(report)
     if args.report:
-        Path(args.report).write_text(json.dumps(report, indent=2))
+        Path(args.report).write_text(report_json(report))  # strict JSON, as every report: NaN is null
         print(f"report written to {args.report}")
     if "interrupted_during" in report:
         print(f"forceskills: bench interrupted during {part}; "

@@ -29,18 +29,19 @@ as the smallest singular value of A approaches λ.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
 from forceskills.errors import ConfigError
 
-try:  # np.linalg.solve's own kernel, without its wrapper (see WrenchEstimator._factor)
+_SOLVE: Any = None  # np.linalg.solve's own kernel, without its wrapper (see WrenchEstimator._factor)
+try:
     from numpy.linalg import _umath_linalg
 
     _SOLVE = _umath_linalg.solve
-except (ImportError, AttributeError):  # pragma: no cover - a NumPy that moved it: its public solve
-    _SOLVE = None
+except (ImportError, AttributeError):  # pragma: no cover - a NumPy that moved it: its public solve then
+    pass
 
 
 @dataclass(frozen=True)
