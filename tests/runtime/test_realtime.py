@@ -144,3 +144,15 @@ def test_a_program_runs_inside_a_realtime_section() -> None:
     n = len(seen) // 2
     assert all(seen[:n]) and not any(seen[n:])
     assert np.array_equal(outs[0], outs[1])
+
+
+def test_cpu_taken_gives_an_intervals_steal_in_whole_ticks_and_its_switches() -> None:
+    from forceskills.runtime.realtime import CpuTaken
+
+    a, b = CpuTaken(None, 1.0, 3), CpuTaken(None, 1.01, 5)  # one 10 ms tick: 1.01 - 1.0 is 0.0100000000000009
+    assert b.since(a) == {"host_steal_ms": 10.0, "involuntary_switches": 2}
+    now = CpuTaken.now()
+    if os.path.exists("/proc/stat"):
+        assert now.steal_s >= 0.0 and now.involuntary_switches >= 0
+        later = CpuTaken.now()
+        assert later.since(now)["host_steal_ms"] >= 0.0 and later.since(now)["involuntary_switches"] >= 0

@@ -65,7 +65,7 @@ class CpuTaken:
 
     def since(self, start: "CpuTaken") -> dict[str, float | int]:
         """``host_steal_ms`` and ``involuntary_switches`` from ``start`` to this reading."""
-        return {"host_steal_ms": 1e3 * (self.steal_s - start.steal_s),
+        return {"host_steal_ms": round(1e3 * (self.steal_s - start.steal_s), 6),  # whole ticks, not 9.99999...
                 "involuntary_switches": self.involuntary_switches - start.involuntary_switches}
 
 
