@@ -108,7 +108,7 @@ class WrenchEstimator:
         """P_b = (A_b A_bᵀ + λ² I)⁻¹ A_b per block, so that µ_b = P_b r_b.
 
         The solve is NumPy's own LAPACK kernel, the one ``np.linalg.solve`` calls, written into
-        P: the same bits without the wrapper's checks and allocation. A block whose A A_ᵀ is
+        P: the same bits without the wrapper's checks and allocation. A block whose A Aᵀ is
         exactly singular (a pivot of 0: a Panda at q = 0) gets P = NaN, so its µ is NaN (the
         wrench unknown, which the safety layer acts on), where ``np.linalg.solve`` would raise
         inside the control loop."""

@@ -23,12 +23,16 @@ from __future__ import annotations
 import gc
 import math
 import os
-import resource
 import time
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from forceskills.errors import ConfigError
+
+try:
+    import resource
+except ImportError:  # pragma: no cover - not a Unix: no involuntary-switch count
+    resource = None  # type: ignore[assignment]
 
 GcMode = Literal["freeze", "off", "normal"]
 
@@ -61,7 +65,8 @@ class CpuTaken:
 
     @classmethod
     def now(cls, cpu: int | None = None) -> "CpuTaken":
-        return cls(cpu, steal_s(cpu), resource.getrusage(resource.RUSAGE_SELF).ru_nivcsw)
+        switches = resource.getrusage(resource.RUSAGE_SELF).ru_nivcsw if resource is not None else 0
+        return cls(cpu, steal_s(cpu), switches)
 
     def since(self, start: "CpuTaken") -> dict[str, float | int]:
         """``host_steal_ms`` and ``involuntary_switches`` from ``start`` to this reading."""
@@ -140,11 +145,11 @@ class RealtimeSection:
         if not hasattr(os, "sched_setaffinity"):
             return "not supported on this OS"
         try:
-            self._affinity = set(os.sched_getaffinity(0))
-            if cpu not in self._affinity:  # the OS would only say 'Invalid argument'
-                self._affinity = None
-                return (f"refused: core {cpu} is not one of this process's cores "
-                        f"({', '.join(str(c) for c in sorted(os.sched_getaffinity(0)))})")
+            cores = set(os.sched_getaffinity(0))
+            if cpu not in cores:  # the OS would only say 'Invalid argument'
+                listed = ", ".join(str(c) for c in sorted(cores))
+                return f"refused: core {cpu} is not one of this process's cores ({listed})"
+            self._affinity = cores
             os.sched_setaffinity(0, {cpu})
         except OSError as exc:
             self._affinity = None
