@@ -611,6 +611,27 @@ def test_reports_are_strict_json_with_null_for_non_finite(tmp_path: Path) -> Non
     assert _strict_loads(dumps_strict({"a": float("nan")})) == {"a": None}
 
 
+def test_a_report_named_gz_is_written_gzipped_and_resumes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The reader takes a ``.gz`` name as gzip (the reports in docs/campaigns are), so the writer
+    must too: before, ``--report r.json.gz`` wrote plain JSON there and ``--resume r.json.gz``
+    failed with 'Not a gzipped file'."""
+    import gzip
+
+    from forceskills.analysis.campaign.report import load_report
+    from forceskills.cli import main
+
+    path = tmp_path / "r.json.gz"
+    base = ["campaign", "force-bound", "--set", "duration_s=0.2", "--workers", "1", "--report", str(path)]
+    assert main([*base, "--trials", "1"]) == 0
+    _strict_loads(gzip.decompress(path.read_bytes()).decode())
+    assert len(load_report(path)["trials"]) == 1
+    assert main(["campaign", "force-bound", "--set", "duration_s=0.2", "--workers", "1", "--trials", "1",
+                 "--resume", str(path)]) == 0  # read back, nothing left to run, written again
+    rep = load_report(path)
+    assert len(rep["trials"]) == 1 and rep["complete"] and rep["campaign"].get("resumed")
+    capsys.readouterr()
+
+
 def test_the_cli_report_is_strict_json(local_run: tuple[Path, str]) -> None:
     path, _ = local_run
     rep = _strict_loads(path.read_text())

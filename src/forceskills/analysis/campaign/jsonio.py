@@ -9,6 +9,7 @@ conversion is an error here, never an invalid file.
 from __future__ import annotations
 
 import enum
+import gzip
 import json
 import math
 import os
@@ -44,13 +45,17 @@ def dumps_strict(obj: Any, indent: int | None = 1) -> str:
 
 
 def write_json_atomic(path: str | Path, obj: Any) -> None:
-    """Write strict JSON to a temp file beside ``path`` and rename it over ``path``."""
+    """Write strict JSON to a temp file beside ``path`` and rename it over ``path``; gzipped when the
+    name ends in ``.gz``, as :func:`~forceskills.analysis.campaign.report.load_report` reads it (no
+    time stamp in the gzip header: the same report, the same bytes)."""
     path = Path(path)
-    text = dumps_strict(obj) + "\n"  # fails before the file is touched
+    data = (dumps_strict(obj) + "\n").encode()  # fails before the file is touched
+    if path.suffix == ".gz":
+        data = gzip.compress(data, mtime=0)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=str(path.parent))
     try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
         os.replace(tmp, path)
     except BaseException:
         try:
