@@ -93,8 +93,6 @@ def analyse(lines: list[str], root: str, parts: list[str]) -> tuple[int, collect
         if root not in stack:
             continue
         frames = stack.split(";")
-        if not any(root in f for f in frames):
-            continue
         total += n
         lib = attribute(frames)
         libs[lib] += n

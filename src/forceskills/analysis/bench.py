@@ -288,6 +288,13 @@ def run_bench(n: int = 5000) -> dict[str, Any]:
     return report
 
 
+def _print_taken(r: dict[str, Any], what: str, steal: str) -> None:
+    """What took the CPU from ``what`` (``CpuTaken``'s figures), when anything did."""
+    if r.get("host_steal_ms") or r.get("involuntary_switches"):
+        print(f"  taken from {what}: {r['host_steal_ms']:.0f} ms by the hypervisor ({steal}), "
+              f"{r['involuntary_switches']} involuntary switches in this guest")
+
+
 def _print(report: dict[str, Any]) -> None:
     print(f"{'':<18} {'p5':>9} {'median':>9} {'p99':>9} {'p99.9':>9} {'max':>9}   (us per cycle)")
     for key in ("single_arm", "dual_arm", "mink_single_arm"):
@@ -315,9 +322,7 @@ def _print(report: dict[str, Any]) -> None:
                   f"max {r['max_us']:.0f}, overruns {100 * r['overrun_fraction']:.3f} % (target p99.9 < 1000 us, "
                   f"overruns < 0.1 %: {'met' if ok else 'NOT met'})"
                   f"{'; ' + str(r['realtime']) if r['realtime'] else ''}")
-            if r.get("host_steal_ms") or r.get("involuntary_switches"):
-                print(f"  taken from the loop: {r['host_steal_ms']:.0f} ms by the hypervisor (steal), "
-                      f"{r['involuntary_switches']} involuntary switches in this guest")
+            _print_taken(r, "the loop", "steal")
     mem = report.get("memory")
     if mem:
         g = mem["rss_growth_mb"]
@@ -339,9 +344,7 @@ def _print(report: dict[str, Any]) -> None:
                       f"{val['physics_steps'] // max(1, val['cycles'])}) {b['physics_mj_step']:.0f} + cell Python "
                       f"{b['cell_python']:.0f} + controller/executor/recorder {b['controller_executor_recorder']:.0f};"
                       f" physics alone bounds the factor at {val['real_time_factor_bound_by_physics']:.1f}")
-            if val.get("host_steal_ms") or val.get("involuntary_switches"):
-                print(f"  taken from the run: {val['host_steal_ms']:.0f} ms by the hypervisor (steal, all CPUs), "
-                      f"{val['involuntary_switches']} involuntary switches in this guest")
+            _print_taken(val, "the run", "steal, all CPUs")
             st = val.get("physics_us_per_step")
             if st:
                 rest = st["step"] - st["collision"] - st["constraint_solver"]

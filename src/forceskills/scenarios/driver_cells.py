@@ -457,16 +457,17 @@ def _run_egm(name: str, p: dict[str, Any], options: RunOptions, cell_keys: dict[
             rec = _Recorder(controller, tick)
             max_time = float(p.get("max_time_s") or MAX_TIME[name])
             # the loop's real-time discipline: the collector held off, a core and a priority if asked
+            realtime = _loop_options(p)
             executor = Executor(bind(program, controller), cell, rec.hook(options, max_time, cfg.period),
-                                realtime=_loop_options(p))
+                                realtime=realtime)
             # (the executor refused a program this cell cannot run before anything moved)
             try:
                 robot.connect()
             except LinkFailure as exc:
                 raise DriverLinkError(str(exc)) from None
-            t0, taken0 = time.perf_counter(), CpuTaken.now(_loop_options(p).cpu)
+            t0, taken0 = time.perf_counter(), CpuTaken.now(realtime.cpu)
             result = executor.run(max_time)
-            wall, taken = time.perf_counter() - t0, CpuTaken.now(_loop_options(p).cpu).since(taken0)
+            wall, taken = time.perf_counter() - t0, CpuTaken.now(realtime.cpu).since(taken0)
             link = robot.stats()  # the program's link figures (before the holds that follow)
             end_tick = None
             if fake_run and side is not None:
