@@ -632,6 +632,46 @@ def test_a_report_named_gz_is_written_gzipped_and_resumes(tmp_path: Path, capsys
     capsys.readouterr()
 
 
+def test_a_report_name_that_is_not_json_fails_before_the_run(tmp_path: Path,
+                                                            capsys: pytest.CaptureFixture[str]) -> None:
+    """``run --report`` and ``bench --report`` refuse a name that is not ``.json``; so does the
+    campaign (before, ``--report r.txt`` wrote JSON into r.txt). A report kept under such a name is
+    still read by ``--resume`` and continued under a ``--report`` that is one."""
+    from forceskills.analysis.campaign.report import load_report
+    from forceskills.cli import main
+
+    base = ["campaign", "force-bound", "--set", "duration_s=0.2", "--workers", "1", "--trials", "1"]
+    assert main([*base, "--report", str(tmp_path / "r.txt")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("forceskills: error: --report:") and "FILE.json or FILE.json.gz" in err
+    assert "Traceback" not in err and list(tmp_path.iterdir()) == []
+
+    good = tmp_path / "r.json"
+    assert main([*base, "--report", str(good)]) == 0
+    old = tmp_path / "old.txt"
+    old.write_bytes(good.read_bytes())
+    good.unlink()
+    capsys.readouterr()
+    assert main([*base, "--resume", str(old)]) == 2  # the report would default to old.txt
+    err = capsys.readouterr().err
+    assert "(the --resume file; give --report FILE.json" in err and err.count("\n") == 1
+    assert main([*base, "--resume", str(old), "--report", str(good)]) == 0
+    assert load_report(good)["campaign"].get("resumed") and load_report(good)["complete"]
+    capsys.readouterr()
+
+
+def test_a_gz_suffix_in_capitals_is_gzipped_too(tmp_path: Path) -> None:
+    import gzip
+
+    from forceskills.analysis.campaign.jsonio import write_json_atomic
+    from forceskills.analysis.campaign.paths import check_report_path
+
+    path = tmp_path / "R.JSON.GZ"
+    check_report_path(path)
+    write_json_atomic(path, {"a": 1})
+    assert _strict_loads(gzip.decompress(path.read_bytes()).decode()) == {"a": 1}
+
+
 def test_the_cli_report_is_strict_json(local_run: tuple[Path, str]) -> None:
     path, _ = local_run
     rep = _strict_loads(path.read_text())

@@ -9,7 +9,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from forceskills.analysis.campaign.paths import check_output_path
+from forceskills.analysis.campaign.paths import check_report_path
 from forceskills.analysis.campaign.ray_pool import import_ray
 from forceskills.analysis.campaign.report import check_resume, load_report
 from forceskills.analysis.campaign.run import check_trial_timeout, run_campaign
@@ -82,7 +82,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     if resume is not None:
         check_resume(spec, resume)  # fail before anything runs
     report_path = Path(args.report or args.resume or f"campaign-{spec.scenario}.json")
-    check_output_path(report_path, "--report")
+    check_report_path(report_path, "--report", None if args.report else "--resume" if args.resume else None)
     n = len(spec.cells()) * spec.trials
     if spec.trials > 1 and not spec.random and "seed" not in {p.key for p in _params(spec.scenario)}:
         print(f"note: scenario '{spec.scenario}' has no seed key: the {spec.trials} trials of a cell are repeats",

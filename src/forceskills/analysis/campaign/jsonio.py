@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from forceskills.analysis.campaign.paths import is_gzipped_name
+
 
 def jsonable(obj: Any) -> Any:
     """Plain JSON types: numpy scalars and arrays converted, non-finite floats to ``None``."""
@@ -50,7 +52,7 @@ def write_json_atomic(path: str | Path, obj: Any) -> None:
     time stamp in the gzip header: the same report, the same bytes)."""
     path = Path(path)
     data = (dumps_strict(obj) + "\n").encode()  # fails before the file is touched
-    if path.suffix == ".gz":
+    if is_gzipped_name(path):
         data = gzip.compress(data, mtime=0)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=str(path.parent))
     try:

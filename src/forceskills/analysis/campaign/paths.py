@@ -7,6 +7,14 @@ from pathlib import Path
 
 from forceskills.errors import ConfigError
 
+#: the names a campaign's report may have: JSON, or JSON gzipped (written and read back as such)
+REPORT_SUFFIXES = (".json", ".json.gz")
+
+
+def is_gzipped_name(path: str | Path) -> bool:
+    """A report named ``*.gz`` is gzipped, in whatever case the suffix is written."""
+    return Path(path).suffix.lower() == ".gz"
+
 
 def check_output_path(path: str | Path, option: str) -> None:
     """``path`` can be written: its directory exists and is writable, and it is not a directory itself."""
@@ -18,3 +26,15 @@ def check_output_path(path: str | Path, option: str) -> None:
         raise ConfigError(f"{option}: {p} is a directory")
     if not os.access(parent, os.W_OK):
         raise ConfigError(f"{option}: directory {parent} is not writable")
+
+
+def check_report_path(path: str | Path, option: str = "--report", given_as: str | None = None) -> None:
+    """``path`` can take a campaign's report: :func:`check_output_path` passes, and the name ends in
+    ``.json`` or ``.json.gz`` (as ``run --report`` and ``bench --report`` want ``.json``).
+    ``given_as`` names the option the name came from when ``option`` defaulted to it (``--resume``)."""
+    check_output_path(path, option)
+    name = str(path)
+    if not name.lower().endswith(REPORT_SUFFIXES):
+        source = f" (the {given_as} file; give --report FILE.json to continue it there)" if given_as else ""
+        raise ConfigError(f"{option}: the campaign's report is JSON: expected FILE.json or FILE.json.gz, "
+                          f"got '{name}'{source}")

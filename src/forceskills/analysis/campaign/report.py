@@ -18,6 +18,7 @@ from typing import Any
 
 from forceskills.analysis.campaign.aggregate import aggregate
 from forceskills.analysis.campaign.jsonio import jsonable
+from forceskills.analysis.campaign.paths import is_gzipped_name
 from forceskills.analysis.campaign.spec import CampaignSpec, spec_from_report
 from forceskills.analysis.campaign.stats import CONFIDENCE
 from forceskills.errors import ConfigError
@@ -62,7 +63,7 @@ def load_report(path: str | Path, option: str = "--resume") -> dict[str, Any]:
     p = Path(path)
     try:
         raw = p.read_bytes()
-        report = json.loads(gzip.decompress(raw) if p.suffix == ".gz" else raw)
+        report = json.loads(gzip.decompress(raw) if is_gzipped_name(p) else raw)
     except FileNotFoundError:
         raise ConfigError(f"{option}: cannot read {p}: no such file") from None
     except (OSError, ValueError, EOFError) as exc:
