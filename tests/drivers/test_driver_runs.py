@@ -347,3 +347,25 @@ def test_franky_sim_peg_in_hole_from_the_command_line(tmp_path) -> None:
         assert out.returncode == (0 if m["inserted"] else 1), log
         assert r["trace"][-1]["state"] in ("done", "failed") and r["driver"]["ticks"] > 2000
         assert m["insertion_depth_mm"] > 0.0  # the program ran into the bore: the insertion moved the peg
+
+
+def test_a_refused_gripper_command_through_egm_is_a_named_failure(tmp_path) -> None:
+    """The fake refuses a gripper it does not have. The command waits for its answer at most 2 ms
+    (side_channel.py), so the refusal comes back within that wait or on a later cycle's poll: either
+    way the program ends in 'failed' with the fault ``side_channel``, exit 1, no traceback, nothing
+    non-finite sent."""
+    program = tmp_path / "bad_gripper.task"
+    text = (ROOT / "examples" / "plunger_insertion.task").read_text()
+    assert "OpenGripper follower" in text
+    program.write_text(text.replace("OpenGripper follower", "OpenGripper middle"))
+    rep = tmp_path / "r.json"
+    out = subprocess.run([*CLI, "run", "peg-in-hole", "--set", "robot=egm-fake", "--set", "egm_clock=lockstep",
+                          "--set", f"program={program}", "--report", str(rep)],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 1, out.stderr
+    assert "Traceback" not in out.stderr
+    r = json.loads(rep.read_text())
+    assert r["trace"][-1]["state"] == "failed", r["trace"]
+    m = r["metrics"]
+    assert m["fault"] == "side_channel" and m["fake_nonfinite_received"] == 0
+    assert "set_gripper: unknown gripper 'middle'" in out.stdout

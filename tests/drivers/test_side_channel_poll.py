@@ -138,3 +138,132 @@ def test_a_new_command_forgets_the_answer_to_the_poll_before_it() -> None:
             assert _poll_until_done(c, "left")
         finally:
             c.close()
+
+
+# ------------------------------------------------------------ gripper commands
+@contextlib.contextmanager
+def _gripper_server(drop_sets: int = 0, set_delay_s: float = 0.0, refuse: bool = False,
+                    polls_moving: int = 2) -> Iterator[tuple[int, list[dict]]]:
+    """A gripper as a robot serves it: a command starts a motion that its next ``polls_moving`` polls
+    report busy; before any command the gripper is at rest. The first ``drop_sets`` commands are lost;
+    acknowledgements come after ``set_delay_s``; ``refuse``: every command is refused."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(0.02)
+    seen: list[dict] = []
+    stop = threading.Event()
+    timers: list[threading.Timer] = []
+    moving: dict[str, int] = {}
+    dropped = [0]
+
+    def serve() -> None:
+        while not stop.is_set():
+            try:
+                data, addr = sock.recvfrom(8192)
+            except (TimeoutError, OSError):
+                continue
+            req = json.loads(data)
+            seen.append(req)
+            if req["op"] == "set_gripper":
+                if dropped[0] < drop_sets:
+                    dropped[0] += 1
+                    seen[-1] = {**req, "lost": True}
+                    continue
+                if refuse:
+                    rep = {"id": req["id"], "ok": False, "error": f"no gripper '{req['name']}'"}
+                else:
+                    moving[req["name"]] = polls_moving
+                    rep = {"id": req["id"], "ok": True}
+                out = json.dumps(rep).encode()
+                if set_delay_s > 0:
+                    t = threading.Timer(set_delay_s, sock.sendto, (out, addr))
+                    timers.append(t)
+                    t.start()
+                else:
+                    sock.sendto(out, addr)
+            else:  # gripper_busy
+                left = moving.get(req["name"], 0)
+                moving[req["name"]] = max(0, left - 1)
+                sock.sendto(json.dumps({"id": req["id"], "ok": True, "busy": left > 0}).encode(), addr)
+
+    th = threading.Thread(target=serve, daemon=True)
+    th.start()
+    try:
+        yield sock.getsockname()[1], seen
+    finally:
+        stop.set()
+        for t in timers:
+            t.cancel()
+        th.join(timeout=2.0)
+        sock.close()
+
+
+def _fast_client(port: int) -> SideChannelClient:
+    return SideChannelClient("127.0.0.1", port, timeout_s=0.05, retries=3, poll_wait_s=0.005)
+
+
+def test_a_command_nobody_acknowledges_does_not_block_and_fails_on_a_later_poll() -> None:
+    """Before issue 15's stop 26 ``set_gripper`` waited for its reply: up to ``retries`` ×
+    ``timeout_s`` inside one control cycle (0.5 s by default, against EGM's 50 ms timeout)."""
+    with _gripper_server(drop_sets=1 << 30) as (port, seen):
+        c = _fast_client(port)
+        try:
+            c.set_gripper("left", True)  # returns: the command is on its way
+            assert c.commands_late == 1
+            answers = []
+            with pytest.raises(LinkFailure, match="no reply to set_gripper after 3 tries"):
+                for _ in range(400):  # 400 cycles of 5 ms at most: bounded
+                    answers.append(c.gripper_busy("left"))
+        finally:
+            c.close()
+    assert len(answers) >= 2 and all(answers)  # busy until the failure, never done
+    assert {r["op"] for r in seen} == {"set_gripper"}  # no poll while the command is unacknowledged
+    assert len(seen) >= 2 and len({r["id"] for r in seen}) == 1  # the same command re-sent
+
+
+def test_a_lost_command_is_resent_before_any_poll_so_the_old_motion_never_reads_as_done() -> None:
+    """A poll answered before the command arrived would report the gripper at rest: the program
+    would take a motion that never started for one finished."""
+    with _gripper_server(drop_sets=1) as (port, seen):
+        c = _fast_client(port)
+        try:
+            c.set_gripper("left", True)
+            done = False
+            for _ in range(400):
+                if not c.gripper_busy("left"):
+                    done = True
+                    break
+                time.sleep(0.005)
+        finally:
+            c.close()
+    assert done
+    ops = [(r["op"], r.get("lost", False)) for r in seen]
+    first_poll = ops.index(("gripper_busy", False))
+    assert ops[0] == ("set_gripper", True)  # lost
+    assert set(ops[1:first_poll]) == {("set_gripper", False)}  # re-sent until acknowledged; no poll before
+    assert ops[first_poll:] == [("gripper_busy", False)] * 3  # busy twice, then at rest
+    assert c.resent >= 1
+
+
+def test_a_refusal_within_the_wait_raises_from_the_command_itself() -> None:
+    with _gripper_server(refuse=True) as (port, _seen):
+        c = SideChannelClient("127.0.0.1", port, timeout_s=0.05, retries=3, poll_wait_s=0.5)
+        try:
+            with pytest.raises(SideChannelError, match="set_gripper: no gripper 'middle'"):
+                c.set_gripper("middle", True)
+        finally:
+            c.close()
+
+
+def test_a_late_refusal_is_raised_by_a_later_poll() -> None:
+    with _gripper_server(refuse=True, set_delay_s=0.03) as (port, seen):
+        c = _fast_client(port)
+        try:
+            c.set_gripper("middle", True)  # the refusal is not back within the 5 ms wait
+            with pytest.raises(SideChannelError, match="set_gripper: no gripper 'middle'"):
+                for _ in range(400):
+                    assert c.gripper_busy("middle") is True
+                    time.sleep(0.005)
+        finally:
+            c.close()
+    assert {r["op"] for r in seen} == {"set_gripper"}

@@ -8,11 +8,16 @@ One UDP datagram per request and one per reply, UTF-8 JSON objects::
     anything else or a failing request                               -> {"id": n, "ok": false, "error": "..."}
 
 Every request is idempotent, so the client re-sends on a lost reply; a
-reply whose id is not the request's is dropped (a late answer to a gripper poll is
-kept for that gripper). ``gripper_busy``, which a program calls every control cycle while
-a gripper moves, waits for its reply at most ``poll_wait_s`` and otherwise answers with
-the last state the robot reported (busy until the robot says otherwise): a lost datagram
-never stalls the loop (docs/egm.md). On a real YuMi this would be
+reply whose id is not the request's is dropped (a late answer to a gripper poll or
+command is kept for that gripper). Neither gripper request stalls the loop on a lost
+datagram (docs/egm.md): ``set_gripper`` sends its command and waits for the robot's
+acknowledgement at most ``poll_wait_s``; until it comes the gripper is busy, and
+``gripper_busy`` re-sends the command instead of polling (a poll answered before the
+command arrived would report the old motion done). ``gripper_busy``, which a program
+calls every control cycle while a gripper moves, waits for its reply at most
+``poll_wait_s`` and otherwise answers with the last state the robot reported (busy
+until the robot says otherwise). ``named_pose`` (once per look, at a skill's start)
+still waits for its reply. On a real YuMi this would be
 a RAPID task (SmartGripper, a camera's look-and-move) or RWS; the fake
 serves it from its plant's ``grippers`` and ``poses``.
 """
@@ -85,8 +90,14 @@ class SideChannelClient:
         self._busy: dict[str, bool] = {}
         self._poll: dict[str, tuple[int, bytes, float, float]] = {}
         self._poll_names: dict[int, str] = {}
+        #: per gripper: its command awaiting the robot's acknowledgement (id, datagram, first sent,
+        #: last sent), by id the gripper's name
+        self._command: dict[str, tuple[int, bytes, float, float]] = {}
+        self._command_names: dict[int, str] = {}
         #: gripper polls answered only after their cycle's wait (the cycle used the last known state)
         self.polls_late = 0
+        #: gripper commands acknowledged only after their cycle's wait (the gripper counted busy)
+        self.commands_late = 0
 
     def call(self, op: str, **args) -> dict:
         """Any request (the plant's own operations); the reply, or LinkFailure."""
@@ -122,6 +133,12 @@ class SideChannelClient:
         if not isinstance(rep, dict):
             return None
         rid = rep.get("id")
+        command = self._command_names.pop(rid, None) if isinstance(rid, int) else None
+        if command is not None:
+            self._command.pop(command, None)
+            if not rep.get("ok"):
+                raise SideChannelError(f"side channel set_gripper: {rep.get('error', 'failed')}")
+            return rep
         name = self._poll_names.pop(rid, None) if isinstance(rid, int) else None
         if name is not None:
             self._poll.pop(name, None)
@@ -131,9 +148,19 @@ class SideChannelClient:
         return rep
 
     def set_gripper(self, name: str, closed: bool) -> None:
-        self._call("set_gripper", name=name, closed=bool(closed))
-        self._busy[name] = True  # moving until the robot reports otherwise
+        """Send the command and wait for its acknowledgement at most ``poll_wait_s``: a refusal
+        that comes within the wait raises here (SideChannelError), a later one from
+        :meth:`gripper_busy`, which re-sends a command still unacknowledged after ``timeout_s``.
+        A new command for the same gripper replaces one still waiting (its answer is dropped)."""
         self._forget_poll(name)
+        self._forget_command(name)
+        self._busy[name] = True  # moving until the robot reports otherwise
+        now = time.monotonic()
+        rid, payload = self._request("set_gripper", name=name, closed=bool(closed))
+        self._command[name] = (rid, payload, now, now)
+        self._command_names[rid] = name
+        self.sock.sendto(payload, self.addr)
+        self._await(self._command, name, now + self.poll_wait_s)
 
     def gripper_busy(self, name: str) -> bool:
         """Whether gripper ``name`` is still moving, for this control cycle: the answer to this
@@ -141,6 +168,18 @@ class SideChannelClient:
         (busy before any report). A poll unanswered for ``timeout_s`` is re-sent; one unanswered
         after ``retries`` tries is a LinkFailure, as any request."""
         now = time.monotonic()
+        command = self._command.get(name)
+        if command is not None:  # not acknowledged: the command again, not a poll
+            if now - command[2] > self.timeout_s * self.retries:
+                self._forget_command(name)
+                raise LinkFailure(f"side channel at {self.addr[0]}:{self.addr[1]}: no reply to set_gripper "
+                                  f"after {self.retries} tries")
+            if now - command[3] > self.timeout_s:
+                self.resent += 1
+                self._command[name] = (command[0], command[1], command[2], now)
+                self.sock.sendto(command[1], self.addr)
+            self._await(self._command, name, now + self.poll_wait_s)
+            return True  # acknowledged or not, moving: its first poll goes out next cycle
         poll = self._poll.get(name)
         if poll is not None and now - poll[2] > self.timeout_s * self.retries:
             self._forget_poll(name)
@@ -155,14 +194,21 @@ class SideChannelClient:
             self.resent += 1
             self._poll[name] = (poll[0], poll[1], poll[2], now)
             self.sock.sendto(poll[1], self.addr)
-        end = now + self.poll_wait_s
-        while name in self._poll:
+        self._await(self._poll, name, now + self.poll_wait_s)
+        return self._busy.get(name, True)
+
+    def _await(self, pending: dict[str, tuple[int, bytes, float, float]], name: str, end: float) -> None:
+        """Take replies until ``name``'s request in ``pending`` (commands or polls) is answered, or
+        until the monotonic time ``end`` (then counted late)."""
+        while name in pending:
             data = self._receive(end)
             if data is None:
-                self.polls_late += 1
-                break
+                if pending is self._poll:
+                    self.polls_late += 1
+                else:
+                    self.commands_late += 1
+                return
             self._decode(data)
-        return self._busy.get(name, True)
 
     def _receive(self, end: float) -> bytes | None:
         """One datagram before the monotonic time ``end`` (None: none came, or the port refused)."""
@@ -179,6 +225,11 @@ class SideChannelClient:
         poll = self._poll.pop(name, None)
         if poll is not None:
             self._poll_names.pop(poll[0], None)
+
+    def _forget_command(self, name: str) -> None:
+        command = self._command.pop(name, None)
+        if command is not None:
+            self._command_names.pop(command[0], None)
 
     def named_pose(self, name: str) -> dict[str, float] | None:
         pose = self._call("named_pose", name=name)["pose"]
