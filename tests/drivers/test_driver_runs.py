@@ -369,3 +369,21 @@ def test_a_refused_gripper_command_through_egm_is_a_named_failure(tmp_path) -> N
     m = r["metrics"]
     assert m["fault"] == "side_channel" and m["fake_nonfinite_received"] == 0
     assert "set_gripper: unknown gripper 'middle'" in out.stdout
+
+
+def test_a_slow_look_through_egm_holds_the_state_and_the_insertion_goes_on(tmp_path) -> None:
+    """The fake answers the look (``named_pose appr_ins``) 30 ticks (121 ms) after it came, over twice
+    EGM's 50 ms timeout. The state that needs the pose holds, the link runs on, and the insertion
+    succeeds. Before issue 15's stop 26 the look waited for its reply inside the loop; in lockstep the
+    fake then never reached the tick of its answer, and the look failed after its tries."""
+    rep = tmp_path / "r.json"
+    out = subprocess.run([*CLI, "run", "peg-in-hole", "--set", "robot=egm-fake", "--set", "egm_clock=lockstep",
+                          "--set", "egm_look_delay_ticks=30", "--report", str(rep)],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+    r = json.loads(rep.read_text())
+    m = r["metrics"]
+    assert r["success"] and m["inserted"] and m["fault"] == ""
+    assert r["fake"]["looks_delayed"] >= 1
+    assert m["pose_wait_cycles"] >= 30 and m["side_channel_late"]["looks"] == m["pose_wait_cycles"]
+    print(f"\nlook 30 ticks late: {m['pose_wait_cycles']} cycles held, insertion {m['insertion_time_s']:.3f} s")

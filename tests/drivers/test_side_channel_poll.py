@@ -267,3 +267,126 @@ def test_a_late_refusal_is_raised_by_a_later_poll() -> None:
         finally:
             c.close()
     assert {r["op"] for r in seen} == {"set_gripper"}
+
+
+# ------------------------------------------------------------ looks (named poses)
+@contextlib.contextmanager
+def _look_server(pose: object, delay_s: float = 0.0, answer: bool = True,
+                 refuse: bool = False) -> Iterator[tuple[int, list[dict]]]:
+    """Answers named_pose with ``pose`` (raw JSON text when a str) after ``delay_s``; never when not
+    ``answer``; with an error when ``refuse``."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(0.02)
+    seen: list[dict] = []
+    stop = threading.Event()
+    timers: list[threading.Timer] = []
+
+    def serve() -> None:
+        while not stop.is_set():
+            try:
+                data, addr = sock.recvfrom(8192)
+            except (TimeoutError, OSError):
+                continue
+            req = json.loads(data)
+            seen.append(req)
+            if not answer:
+                continue
+            if refuse:
+                out = json.dumps({"id": req["id"], "ok": False, "error": "the camera sees no part"}).encode()
+            elif isinstance(pose, str):
+                out = ('{"id": %d, "ok": true, "pose": %s}' % (req["id"], pose)).encode()
+            else:
+                out = json.dumps({"id": req["id"], "ok": True, "pose": pose}).encode()
+            t = threading.Timer(delay_s, sock.sendto, (out, addr))
+            timers.append(t)
+            t.start()
+
+    th = threading.Thread(target=serve, daemon=True)
+    th.start()
+    try:
+        yield sock.getsockname()[1], seen
+    finally:
+        stop.set()
+        for t in timers:
+            t.cancel()
+        th.join(timeout=2.0)
+        sock.close()
+
+
+def _look_until_answered(c: SideChannelClient, name: str, limit: int = 400) -> tuple[object, int]:
+    """Ask as the executor does, once per cycle, until the answer is not POSE_PENDING: (answer, pending asks)."""
+    from forceskills.hal import POSE_PENDING
+
+    for k in range(limit):
+        got = c.named_pose(name)
+        if got is not POSE_PENDING:
+            return got, k
+        time.sleep(0.005)
+    raise AssertionError("no answer")
+
+
+def test_a_late_look_is_pending_and_then_taken_on_a_later_ask() -> None:
+    """Before issue 15's stop 26 ``named_pose`` waited for its reply: a camera's look of 100 ms stalled the
+    loop for 100 ms, against EGM's 50 ms timeout."""
+    with _look_server({"rel.z": -0.03, "rel.x": 1}, delay_s=0.05) as (port, seen):
+        c = SideChannelClient("127.0.0.1", port, timeout_s=1.0, retries=3, poll_wait_s=0.005)
+        try:
+            got, pending = _look_until_answered(c, "appr_ins")
+        finally:
+            c.close()
+    assert got == {"rel.z": -0.03, "rel.x": 1.0} and isinstance(got["rel.x"], float)
+    assert pending >= 1 and c.looks_late == pending
+    assert len(seen) == 1  # asked once, its answer taken by a later ask
+
+
+def test_an_unknown_pose_is_none() -> None:
+    with _look_server(None) as (port, _seen):
+        c = SideChannelClient("127.0.0.1", port, timeout_s=1.0, retries=3, poll_wait_s=0.5)
+        try:
+            assert c.named_pose("nothing") is None
+        finally:
+            c.close()
+
+
+@pytest.mark.parametrize("pose, needle", [
+    ('{"rel.z": NaN}', "rel.z = nan is not a finite number"),
+    ('{"rel.z": "near"}', "is not a finite number"),
+    ('{"rel.z": true}', "is not a finite number"),
+    ('[1, 2]', "the pose is not an object"),
+])
+def test_a_pose_that_is_not_finite_numbers_is_a_side_channel_error(pose: str, needle: str) -> None:
+    """Nothing but finite numbers becomes a target of the controller."""
+    with _look_server(pose) as (port, _seen):
+        c = SideChannelClient("127.0.0.1", port, timeout_s=1.0, retries=3, poll_wait_s=0.5)
+        try:
+            with pytest.raises(SideChannelError, match=needle):
+                c.named_pose("appr_ins")
+        finally:
+            c.close()
+
+
+def test_a_refused_look_is_a_side_channel_error() -> None:
+    with _look_server(None, refuse=True) as (port, _seen):
+        c = SideChannelClient("127.0.0.1", port, timeout_s=1.0, retries=3, poll_wait_s=0.5)
+        try:
+            with pytest.raises(SideChannelError, match="named_pose: the camera sees no part"):
+                c.named_pose("appr_ins")
+        finally:
+            c.close()
+
+
+def test_a_look_nobody_answers_is_resent_and_then_a_link_failure() -> None:
+    from forceskills.hal import POSE_PENDING
+
+    with _look_server(None, answer=False) as (port, seen):
+        c = _fast_client(port)
+        try:
+            answers = []
+            with pytest.raises(LinkFailure, match="no reply to named_pose after 3 tries"):
+                for _ in range(400):  # bounded
+                    answers.append(c.named_pose("appr_ins"))
+        finally:
+            c.close()
+    assert len(answers) >= 2 and all(a is POSE_PENDING for a in answers)
+    assert len(seen) >= 2 and len({r["id"] for r in seen}) == 1  # the same request re-sent

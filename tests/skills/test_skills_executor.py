@@ -345,6 +345,76 @@ def test_pose_from_the_cell_fallback_and_missing(rig: Rig) -> None:
         assert res3.final_state == "failed" and msg in res3.trace[-1]["reason"]
 
 
+class SlowLook:
+    """A pose source still looking: ``POSE_PENDING`` for the first ``wait`` asks of a name, then the
+    answer of ``inner`` (a camera over the network, the side channel's ``named_pose``)."""
+
+    def __init__(self, inner: object, wait: int) -> None:
+        self.inner, self.wait = inner, wait
+        self.asks: dict[str, int] = {}
+
+    def named_pose(self, name: str) -> object:
+        from forceskills.hal import POSE_PENDING
+
+        n = self.asks[name] = self.asks.get(name, 0) + 1
+        return POSE_PENDING if n <= self.wait else self.inner.named_pose(name)  # type: ignore[attr-defined]
+
+
+def _slow_cell(rig: Rig, wait: int, poses: dict) -> tuple[ReactiveForceController, np.ndarray, object, SlowLook]:
+    c, x0 = make(rig)
+    cell = make_kinematic_cell(c, rig.q0)
+    cell.world.poses.update(poses(x0) if callable(poses) else poses)
+    look = SlowLook(cell.world, wait)
+    cell.cell.poses = look
+    return c, x0, cell, look
+
+
+def test_a_pose_the_cell_is_still_looking_for_holds_the_state_until_it_comes(rig: Rig) -> None:
+    """The state holds its axes while the look is pending, cannot complete (its targets are not
+    known), and moves to the pose once it comes; the look is asked once per cycle."""
+    wait = 25
+    c, x0, cell, look = _slow_cell(rig, wait, lambda x0: {"measured": {"z": x0[2] - 0.002}})
+    prog = Program("look", (State("a", MoveTo("measured"), (Timeout(2.0, "failed"),)), Success("done"),
+                            Failure("failed")), (Pose("measured", from_cell=True),))
+    xs: list[np.ndarray] = []
+    res = run(prog, cell.cell, 3.0, on_cycle=lambda info: xs.append(c.x.copy()))
+    assert res.success, res.trace
+    assert res.pose_wait_cycles == wait and look.asks == {"measured": wait + 1}
+    assert [e["state"] for e in res.trace] == ["a", "done"]
+    assert res.trace[1]["t"] > wait * TS  # not 'done' while its targets were unknown
+    held = np.array(xs[:wait])
+    assert np.abs(held - x0).max() < 1e-9  # the axes held while the robot was looking
+    c.evaluate_tasks(cell.plant.q, cell.plant.v)
+    assert c.x[2] == pytest.approx(x0[2] - 0.002, abs=2e-4)
+
+
+def test_a_look_that_never_answers_ends_by_the_states_own_guard(rig: Rig) -> None:
+    c, x0, cell, look = _slow_cell(rig, 1 << 30, {"measured": {"z": 0.0}})
+    prog = Program("look", (State("a", MoveTo("measured"), (Timeout(0.2, "failed"),)), Success("done"),
+                            Failure("failed")), (Pose("measured", from_cell=True),))
+    res = run(prog, cell.cell, 3.0)
+    assert res.final_state == "failed" and res.trace[-1]["reason"].startswith("timeout")
+    assert 45 <= res.pose_wait_cycles <= 51  # 0.2 s of 4 ms cycles
+    c.evaluate_tasks(cell.plant.q, cell.plant.v)
+    assert np.abs(c.x - x0).max() < 1e-9
+
+
+def test_a_look_that_answers_none_later_takes_the_fallback_or_fails(rig: Rig) -> None:
+    for fallback in (True, False):
+        c, x0, cell, _ = _slow_cell(rig, 5, {})
+        pose = Pose("measured", {"z": x0[2] - 0.001}, from_cell=True) if fallback else \
+            Pose("measured", from_cell=True)
+        prog = Program("look", (State("a", MoveTo("measured"), (Timeout(2.0, "failed"),)), Success("done"),
+                                Failure("failed")), (pose,))
+        res = run(prog, cell.cell, 3.0)
+        assert res.pose_wait_cycles == 5
+        if fallback:
+            assert res.success, res.trace
+        else:
+            assert res.final_state == "failed"
+            assert res.trace[-1]["reason"] == "pose 'measured' is not provided by the cell"
+
+
 def test_dwell_for_holds_the_guard(rig: Rig) -> None:
     c, x0 = make(rig)
     cell = make_kinematic_cell(c, rig.q0)

@@ -10,12 +10,15 @@ small ports. ``forceskills.runtime`` composes them with the controller.
 """
 
 from forceskills.hal.robot import (
+    POSE_PENDING,
     GripperPort,
     Health,
     LinkFailure,
     Measurement,
+    PosePending,
     PoseSource,
     RobotInterface,
 )
 
-__all__ = ["GripperPort", "Health", "LinkFailure", "Measurement", "PoseSource", "RobotInterface"]
+__all__ = ["POSE_PENDING", "GripperPort", "Health", "LinkFailure", "Measurement", "PosePending", "PoseSource",
+           "RobotInterface"]

@@ -108,10 +108,27 @@ class GripperPort(Protocol):
         ...
 
 
+class PosePending:
+    """What a :class:`PoseSource` answers when it has asked for a pose and has no answer yet (a
+    look over the network, a camera still looking): the state that needs the pose holds its axes,
+    and its program asks again on the next cycle. Use the one instance, :data:`POSE_PENDING`."""
+
+    __slots__ = ()
+
+    def __repr__(self) -> str:
+        return "POSE_PENDING"
+
+
+#: the answer "asked, not here yet: ask again next cycle" (compare with ``is``)
+POSE_PENDING = PosePending()
+
+
 @runtime_checkable
 class PoseSource(Protocol):
     """Poses known outside the program (measured in the scene, from a camera's look-and-move)."""
 
-    def named_pose(self, name: str) -> dict[str, float] | None:
-        """Axis name (``"task.comp"``) -> value in SI units, or None for a name this source does not know."""
+    def named_pose(self, name: str) -> dict[str, float] | None | PosePending:
+        """Axis name (``"task.comp"``) -> value in SI units, or None for a name this source does not
+        know. A source that cannot answer within a control cycle returns :data:`POSE_PENDING` and is
+        asked again, with the same name, every cycle until it answers (it must not block the loop)."""
         ...

@@ -32,7 +32,7 @@ import numpy as np
 
 from forceskills.control.controller import ReactiveForceController
 from forceskills.errors import ConfigError
-from forceskills.hal import GripperPort, Measurement, PoseSource, RobotInterface
+from forceskills.hal import GripperPort, Measurement, PosePending, PoseSource, RobotInterface
 from forceskills.runtime.feedback import CommandFeedback
 from forceskills.runtime.safety import (
     CommandCheck,
@@ -277,7 +277,7 @@ class Cell:
     def gripper_busy(self, name: str) -> bool:
         return self.grippers is not None and self.grippers.gripper_busy(name)
 
-    def named_pose(self, name: str) -> dict[str, float] | None:
+    def named_pose(self, name: str) -> dict[str, float] | None | PosePending:
         return None if self.poses is None else self.poses.named_pose(name)
 
     def close(self) -> None:

@@ -36,7 +36,7 @@ from typing import Any, Callable
 import numpy as np
 
 from forceskills.errors import ConfigError, ForceSkillsError
-from forceskills.hal import LinkFailure
+from forceskills.hal import POSE_PENDING, LinkFailure
 from forceskills.runtime.realtime import CpuTaken, RealtimeOptions
 from forceskills.scenarios.registry import Param, RunOptions, ScenarioOutcome
 
@@ -90,6 +90,8 @@ EGM_KEYS = (
     Param("egm_outage_start_s", 1.0, "s", "egm-fake: when the outage starts (robot time after the program's "
           "start)", float, 0.0, 3600.0),
     Param("egm_lag_ticks", 3, "ticks", "egm-fake: the robot-side law's lag", int, 0, 50),
+    Param("egm_look_delay_ticks", 0, "ticks", "egm-fake: each look (a named pose on the side channel) is answered "
+          "this many ticks after it was asked: a camera still looking", int, 0, 100000),
     Param("egm_gain", 25.0, "1/s", "egm-fake: the robot-side law's position gain k", float, 1.0, 200.0),
     Param("egm_torque", True, "", "stream the joint torques (the momentum observer's input); without, the cell "
           "has no wrench and force-guarded programs are refused", bool),
@@ -109,7 +111,7 @@ EGM_KEYS = (
 DRIVER_KEYS = frozenset(p.key for p in (HOST, *LOOP_KEYS, *FRANKA_KEYS, *EGM_KEYS))
 #: the keys of the fake controller (robot=egm-fake only)
 _FAKE_KEYS = ("egm_mode", "egm_clock", "egm_loss", "egm_outage_ticks", "egm_link_down_ticks", "egm_outage_start_s",
-              "egm_lag_ticks", "egm_gain")
+              "egm_lag_ticks", "egm_gain", "egm_look_delay_ticks")
 _DEFAULTS = {p.key: p.default for p in (HOST, *LOOP_KEYS, *FRANKA_KEYS, *EGM_KEYS)}
 
 
@@ -338,11 +340,12 @@ class _SidePorts:
             self._lost(exc)
             return True
 
-    def named_pose(self, name: str) -> dict[str, float] | None:
+    def named_pose(self, name: str) -> Any:
         try:
-            return self.client.named_pose(name)
+            return self.client.named_pose(name)  # a pose, None, or POSE_PENDING (asked again next cycle)
         except LinkFailure as exc:
             self._lost(exc)
+            return POSE_PENDING  # the fault ends the program at the next read; nothing moves meanwhile
             return None
 
 
@@ -377,6 +380,8 @@ def _fake_args(name: str, p: dict[str, Any], cell_keys: dict[str, Any], robot: A
         args += ["--burst-to-robot", f"{start}:{int(p['egm_outage_ticks'])}"]
     if int(p["egm_link_down_ticks"]):
         args += ["--outage", f"{start}:{int(p['egm_link_down_ticks'])}"]
+    if int(p["egm_look_delay_ticks"]):
+        args += ["--look-delay-ticks", str(int(p["egm_look_delay_ticks"]))]
     return args
 
 
@@ -506,6 +511,11 @@ def _run_egm(name: str, p: dict[str, Any], options: RunOptions, cell_keys: dict[
     metrics["loop_realtime"] = _applied(result)
     metrics.update(taken)  # what took the CPU from the loop over the program: the host's steal, preemption
     metrics["qp_failure_reasons"] = dict(result.failure_reasons)
+    # the side channel never waits more than its poll_wait_s in a cycle: what came later, and what was re-sent
+    metrics["pose_wait_cycles"] = int(result.pose_wait_cycles)
+    if side is not None:
+        metrics["side_channel_late"] = {"polls": side.polls_late, "commands": side.commands_late,
+                                        "looks": side.looks_late, "resent": side.resent}
     extra: dict[str, Any] = {
         "_plot": _plot_factory(name, p), "link": link, "fake": fake_stats,
         "truth": None if truth is None else {"ticks": len(truth["rows"]), **truth["final"]},

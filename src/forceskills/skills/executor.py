@@ -52,6 +52,7 @@ from forceskills.compiled import specializations
 from forceskills.control.commands import AxisCommand, Mode
 from forceskills.control.controller import ReactiveForceController, StepResult
 from forceskills.errors import ConfigError
+from forceskills.hal import POSE_PENDING, PosePending
 from forceskills.runtime.realtime import RealtimeOptions, RealtimeSection
 from forceskills.runtime.timing import CycleTimes
 from forceskills.skills.axes import qualify, resolve_axis
@@ -264,6 +265,8 @@ class ExecutionResult:
     #: cycles the cell held instead of stepping (bad samples), cycles with an unknown wrench
     held_cycles: int = 0
     unknown_wrench_cycles: int = 0
+    #: cycles a state held waiting for a pose the cell had asked for (a look over the network)
+    pose_wait_cycles: int = 0
     #: cycles whose motion level the joints could not realise (slowed along its direction), cycles
     #: with a priority level that got nothing beyond the levels above (its QP failed)
     scaled_cycles: int = 0
@@ -287,7 +290,8 @@ class ExecutionResult:
                 "failures": self.failures, "time": self.time, "failure_reasons": dict(self.failure_reasons),
                 "infeasible_groups": dict(self.infeasible_groups), "fault": self.fault,
                 "fault_detail": self.fault_detail, "held_cycles": self.held_cycles,
-                "unknown_wrench_cycles": self.unknown_wrench_cycles, "scaled_cycles": self.scaled_cycles,
+                "unknown_wrench_cycles": self.unknown_wrench_cycles, "pose_wait_cycles": self.pose_wait_cycles,
+                "scaled_cycles": self.scaled_cycles,
                 "level_failed_cycles": self.level_failed_cycles,
                 "kernels_compiled_in_loop": self.kernels_compiled_in_loop, "trace": [dict(e) for e in self.trace]}
 
@@ -354,6 +358,9 @@ class Executor:
         self.inputs = GuardInputs(np.zeros(c.m), c.x, c.xdot)
         self.info = CycleInfo()
         self.aborted = False
+        #: the parts of the state whose pose the cell has not answered yet, and the cycles spent waiting
+        self._pending: list[SkillPlan] = []
+        self.pose_wait_cycles = 0
 
     def _failure_target(self) -> int | None:
         for s in self.bound.states:
@@ -362,28 +369,22 @@ class Executor:
         return None
 
     def enter(self, k: int, reason: str, t: float) -> None:
-        """Make state ``k`` active at time ``t``: set every axis's command, run entry actions."""
+        """Make state ``k`` active at time ``t``: set every axis's command, run entry actions. A
+        part whose pose the cell has not answered yet (``POSE_PENDING``) holds its axes, and is
+        asked again every cycle (:meth:`_resolve_pending`); the state cannot complete meanwhile."""
         s = self.bound.states[k]
         self.state = s
         self.t_entry = t
         self.trace.append({"t": float(t), "state": s.name, "reason": reason})
+        self._pending.clear()
         cmds = s.commands
         if not s.terminal:
             dyn: dict[int, AxisCommand] = {}
             for p in s.plans:
                 if p.enter is None:
                     continue
-                got = p.enter(self.cell)
-                if isinstance(got, str):
-                    self._entry_failed(k, got, t)
+                if not self._entered(k, p, p.enter(self.cell), dyn, t):
                     return
-                for i in got:
-                    if any(i in q.commands for q in s.plans if q is not p):
-                        self._entry_failed(k, f"the pose from the cell commands axis "
-                                           f"'{self.controller.axis_names[i]}', which another part "
-                                           "of the state commands", t)
-                        return
-                dyn.update(got)
             if dyn:
                 cmds = list(cmds)
                 pool = self.bound.pool
@@ -398,6 +399,43 @@ class Executor:
                     ctl.evaluate_tasks(*self._qv)
                     sync(ctl.J[list(s.stop_axes)])
         self._set_all(cmds)
+
+    def _entered(self, k: int, p: SkillPlan, got: "dict[int, AxisCommand] | str | PosePending",
+                 dyn: dict[int, AxisCommand], t: float) -> bool:
+        """Take one part's entry into ``dyn`` (or into the pending parts); False when the entry
+        failed, and the program has gone to its failure state."""
+        if got is POSE_PENDING:
+            self._pending.append(p)
+            return True
+        if isinstance(got, str):
+            self._entry_failed(k, got, t)
+            return False
+        assert isinstance(got, dict)
+        s = self.bound.states[k]
+        for i in got:
+            if any(i in q.commands for q in s.plans if q is not p):
+                self._entry_failed(k, f"the pose from the cell commands axis "
+                                   f"'{self.controller.axis_names[i]}', which another part "
+                                   "of the state commands", t)
+                return False
+        dyn.update(got)
+        return True
+
+    def _resolve_pending(self, t: float) -> None:
+        """Ask the cell again for the poses of the parts still waiting; set the commands of those
+        answered (the other axes keep theirs)."""
+        k = self.state.index
+        waiting = list(self._pending)
+        self._pending.clear()
+        dyn: dict[int, AxisCommand] = {}
+        for p in waiting:
+            assert p.enter is not None
+            if not self._entered(k, p, p.enter(self.cell), dyn, t):
+                return
+        pool = self.bound.pool
+        set_command = self.controller.set_command
+        for i, c in dyn.items():
+            set_command(i, pool.setdefault(c, c))
 
     def _entry_failed(self, k: int, msg: str, t: float) -> None:
         """Entering state ``k`` failed (a pose the cell cannot provide): go to the
@@ -446,7 +484,7 @@ class Executor:
                     return tr.target, tr.reason
             else:
                 tr.since = math.nan
-        if s.on_done is not None:
+        if s.on_done is not None and not self._pending:
             for p in s.plans:
                 if p.done is not None and not p.done(self.cell, inp):
                     return None
@@ -504,6 +542,11 @@ class Executor:
             if not known:
                 self.unknown_wrench_cycles += 1
             inputs.mu = mu
+            if self._pending:  # a look over the network: asked again, the state holding meanwhile
+                self.pose_wait_cycles += 1
+                self._resolve_pending(t)
+                if self.state.terminal or self.aborted:
+                    break
             s = self.state
             if s.needs_kinematics:
                 c.evaluate_tasks(q, v)
@@ -560,6 +603,7 @@ class Executor:
             kernels_compiled_in_loop=self.kernels_compiled_in_loop,
             realtime_applied=dict(self.realtime_applied),
             unknown_wrench_cycles=self.unknown_wrench_cycles,
+            pose_wait_cycles=self.pose_wait_cycles,
         )
 
 

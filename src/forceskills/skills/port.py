@@ -13,6 +13,7 @@ import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
     from forceskills.control.controller import ReactiveForceController
+    from forceskills.hal import PosePending
 
 
 @runtime_checkable
@@ -41,7 +42,10 @@ class CellPort(Protocol):
 
     def gripper_busy(self, name: str) -> bool: ...
 
-    def named_pose(self, name: str) -> dict[str, float] | None: ...
+    def named_pose(self, name: str) -> "dict[str, float] | None | PosePending":
+        """The pose ``name`` from the cell, None when it has none, or ``POSE_PENDING`` (asked, no
+        answer yet: the executor asks again next cycle while the state holds)."""
+        ...
 
     # ---- fail safe (``docs/safety.md``): what the cell judged of this cycle's sample
     @property

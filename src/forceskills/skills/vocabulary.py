@@ -51,6 +51,7 @@ from forceskills.control.commands import (
     Priority,
 )
 from forceskills.errors import ConfigError
+from forceskills.hal import POSE_PENDING, PosePending
 from forceskills.skills.axes import check_axis, is_angular, normalize_axes, qualify
 from forceskills.skills.parameters import (
     AxisKind,
@@ -97,15 +98,17 @@ class SkillPlan:
     """One skill part bound to a controller: its static axis commands, what it
     does when its state is entered, and its completion test.
 
-    ``enter(cell)`` returns extra (dynamic) commands, or an error message (a
-    pose the cell cannot provide); ``done(cell, inputs)`` is None when the
+    ``enter(cell)`` returns extra (dynamic) commands, an error message (a
+    pose the cell cannot provide), or ``POSE_PENDING`` (the cell has asked for
+    the pose and has no answer yet: the executor holds the part's axes and calls
+    ``enter`` again next cycle); ``done(cell, inputs)`` is None when the
     part never completes on its own.
     """
 
     __slots__ = ("commands", "enter", "done", "needs_kinematics")
 
     def __init__(self, commands: dict[int, AxisCommand] | None = None,
-                 enter: Callable[[CellPort], "dict[int, AxisCommand] | str"] | None = None,
+                 enter: Callable[[CellPort], "dict[int, AxisCommand] | str | PosePending"] | None = None,
                  done: "Callable[[CellPort, GuardInputs], bool] | None" = None,
                  needs_kinematics: bool = False) -> None:
         self.commands = commands or {}
@@ -341,11 +344,13 @@ class MoveTo(_Limited, _Compliance):
                 ctx.index(a, f"pose '{self.pose}'")
         tol, tol_rot = self.tol, self.tol_rot
 
-        def enter(cell: CellPort) -> dict[int, AxisCommand] | str:
+        def enter(cell: CellPort) -> dict[int, AxisCommand] | str | PosePending:
             if not pose.from_cell:
                 return {}
             got = cell.named_pose(self.pose)
-            if got is None:
+            if got is POSE_PENDING:
+                return POSE_PENDING
+            if not isinstance(got, dict):
                 if not pose.values:
                     return f"pose '{self.pose}' is not provided by the cell"
                 values: Sequence[tuple[str, float]] = pose.values

@@ -76,6 +76,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     f.add_argument("--nan-feedback", type=int, action="append", default=[], metavar="TICK")
     f.add_argument("--garbage", type=int, action="append", default=[], metavar="TICK")
     f.add_argument("--restart", type=_span, action="append", default=[], metavar="TICK:SILENT_TICKS")
+    f.add_argument("--look-delay-ticks", type=int, default=0, metavar="TICKS",
+                   help="answer each named_pose (a look) this many ticks after it came: a camera still looking")
     p.add_argument("--stats", default=None, metavar="FILE", help="write the fake's counters (JSON) at the end")
     p.add_argument("--parent-pid", type=int, default=None, help="stop when this process is gone (a launcher's)")
 
@@ -92,7 +94,8 @@ def build(args: argparse.Namespace):
                        bursts_to_pc=tuple(args.burst_to_pc), bursts_to_robot=tuple(args.burst_to_robot),
                        duplicate=args.duplicate, reorder=args.reorder, corrupt=args.corrupt,
                        delay_to_pc_ticks=args.delay_ticks, nan_feedback=tuple(args.nan_feedback),
-                       garbage=tuple(args.garbage), restarts=tuple(args.restart))
+                       garbage=tuple(args.garbage), restarts=tuple(args.restart),
+                       look_delay_ticks=args.look_delay_ticks)
     ticks = args.ticks
     if args.duration is not None:
         if not (math.isfinite(args.duration) and args.duration > 0):

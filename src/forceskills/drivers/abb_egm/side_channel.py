@@ -16,8 +16,10 @@ acknowledgement at most ``poll_wait_s``; until it comes the gripper is busy, and
 command arrived would report the old motion done). ``gripper_busy``, which a program
 calls every control cycle while a gripper moves, waits for its reply at most
 ``poll_wait_s`` and otherwise answers with the last state the robot reported (busy
-until the robot says otherwise). ``named_pose`` (once per look, at a skill's start)
-still waits for its reply. On a real YuMi this would be
+until the robot says otherwise). ``named_pose`` (a look, when a state that moves to a
+pose from the cell starts) waits for its reply at most ``poll_wait_s`` too, and otherwise
+answers :data:`~forceskills.hal.POSE_PENDING`: the state holds and asks again next cycle,
+which takes the reply that came meanwhile. On a real YuMi this would be
 a RAPID task (SmartGripper, a camera's look-and-move) or RWS; the fake
 serves it from its plant's ``grippers`` and ``poses``.
 """
@@ -25,10 +27,11 @@ serves it from its plant's ``grippers`` and ``poses``.
 from __future__ import annotations
 
 import json
+import math
 import socket
 import time
 
-from forceskills.hal import LinkFailure
+from forceskills.hal import POSE_PENDING, LinkFailure, PosePending
 
 MAX_BYTES = 8192
 
@@ -70,6 +73,21 @@ class SideChannelError(LinkFailure):
     """The side channel answered, refusing the request (an unknown gripper, a failing look)."""
 
 
+def _pose_values(name: str, pose: object) -> dict[str, float] | None:
+    """A look's answer as axis -> finite value (None: the robot does not know the name); anything else
+    is a SideChannelError, not a target for the controller."""
+    if pose is None:
+        return None
+    if not isinstance(pose, dict):
+        raise SideChannelError(f"side channel named_pose '{name}': the pose is not an object: {pose!r:.60}")
+    out: dict[str, float] = {}
+    for k, v in pose.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise SideChannelError(f"side channel named_pose '{name}': {k!s:.40} = {v!r:.40} is not a finite number")
+        out[str(k)] = float(v)
+    return out
+
+
 class SideChannelClient:
     """Grippers and poses of a remote robot (a :class:`~forceskills.hal.GripperPort` and
     :class:`~forceskills.hal.PoseSource`)."""
@@ -94,10 +112,16 @@ class SideChannelClient:
         #: last sent), by id the gripper's name
         self._command: dict[str, tuple[int, bytes, float, float]] = {}
         self._command_names: dict[int, str] = {}
+        #: per pose name: the look awaiting its answer, by id the name, and answers not yet taken
+        self._look: dict[str, tuple[int, bytes, float, float]] = {}
+        self._look_names: dict[int, str] = {}
+        self._poses: dict[str, dict | None] = {}
         #: gripper polls answered only after their cycle's wait (the cycle used the last known state)
         self.polls_late = 0
         #: gripper commands acknowledged only after their cycle's wait (the gripper counted busy)
         self.commands_late = 0
+        #: looks answered only after their cycle's wait (the state held; POSE_PENDING)
+        self.looks_late = 0
 
     def call(self, op: str, **args) -> dict:
         """Any request (the plant's own operations); the reply, or LinkFailure."""
@@ -139,6 +163,13 @@ class SideChannelClient:
             if not rep.get("ok"):
                 raise SideChannelError(f"side channel set_gripper: {rep.get('error', 'failed')}")
             return rep
+        look = self._look_names.pop(rid, None) if isinstance(rid, int) else None
+        if look is not None:
+            self._look.pop(look, None)
+            if not rep.get("ok"):
+                raise SideChannelError(f"side channel named_pose: {rep.get('error', 'failed')}")
+            self._poses[look] = _pose_values(look, rep.get("pose"))
+            return rep
         name = self._poll_names.pop(rid, None) if isinstance(rid, int) else None
         if name is not None:
             self._poll.pop(name, None)
@@ -160,7 +191,8 @@ class SideChannelClient:
         self._command[name] = (rid, payload, now, now)
         self._command_names[rid] = name
         self.sock.sendto(payload, self.addr)
-        self._await(self._command, name, now + self.poll_wait_s)
+        if not self._await(self._command, name, now + self.poll_wait_s):
+            self.commands_late += 1
 
     def gripper_busy(self, name: str) -> bool:
         """Whether gripper ``name`` is still moving, for this control cycle: the answer to this
@@ -178,7 +210,8 @@ class SideChannelClient:
                 self.resent += 1
                 self._command[name] = (command[0], command[1], command[2], now)
                 self.sock.sendto(command[1], self.addr)
-            self._await(self._command, name, now + self.poll_wait_s)
+            if not self._await(self._command, name, now + self.poll_wait_s):
+                self.commands_late += 1
             return True  # acknowledged or not, moving: its first poll goes out next cycle
         poll = self._poll.get(name)
         if poll is not None and now - poll[2] > self.timeout_s * self.retries:
@@ -194,21 +227,19 @@ class SideChannelClient:
             self.resent += 1
             self._poll[name] = (poll[0], poll[1], poll[2], now)
             self.sock.sendto(poll[1], self.addr)
-        self._await(self._poll, name, now + self.poll_wait_s)
+        if not self._await(self._poll, name, now + self.poll_wait_s):
+            self.polls_late += 1
         return self._busy.get(name, True)
 
-    def _await(self, pending: dict[str, tuple[int, bytes, float, float]], name: str, end: float) -> None:
-        """Take replies until ``name``'s request in ``pending`` (commands or polls) is answered, or
-        until the monotonic time ``end`` (then counted late)."""
+    def _await(self, pending: dict[str, tuple[int, bytes, float, float]], name: str, end: float) -> bool:
+        """Take replies until ``name``'s request in ``pending`` (commands, polls or looks) is answered
+        (True), or until the monotonic time ``end`` (False)."""
         while name in pending:
             data = self._receive(end)
             if data is None:
-                if pending is self._poll:
-                    self.polls_late += 1
-                else:
-                    self.commands_late += 1
-                return
+                return False
             self._decode(data)
+        return True
 
     def _receive(self, end: float) -> bytes | None:
         """One datagram before the monotonic time ``end`` (None: none came, or the port refused)."""
@@ -231,9 +262,38 @@ class SideChannelClient:
         if command is not None:
             self._command_names.pop(command[0], None)
 
-    def named_pose(self, name: str) -> dict[str, float] | None:
-        pose = self._call("named_pose", name=name)["pose"]
-        return None if pose is None else {str(k): float(v) for k, v in pose.items()}
+    def named_pose(self, name: str) -> dict[str, float] | None | PosePending:
+        """The pose ``name`` without stalling the loop: its reply if it comes within
+        ``poll_wait_s``, else :data:`~forceskills.hal.POSE_PENDING`. Asked again (next cycle), it
+        takes a reply that came meanwhile or waits once more; the look is re-sent after
+        ``timeout_s``, and ``retries`` tries without a reply are a LinkFailure. An answer is the
+        next ask's for that name, even if the state that asked was left before it came."""
+        now = time.monotonic()
+        look = self._look.get(name)
+        if look is None and name in self._poses:  # answered meanwhile (taken while awaiting another reply)
+            return self._pose(name)
+        if look is None:
+            rid, payload = self._request("named_pose", name=name)
+            self._look[name] = (rid, payload, now, now)
+            self._look_names[rid] = name
+            self.sock.sendto(payload, self.addr)
+        elif now - look[2] > self.timeout_s * self.retries:
+            self._look.pop(name, None)
+            self._look_names.pop(look[0], None)
+            raise LinkFailure(f"side channel at {self.addr[0]}:{self.addr[1]}: no reply to named_pose "
+                              f"after {self.retries} tries")
+        elif now - look[3] > self.timeout_s:  # its reply was lost: the same request again
+            self.resent += 1
+            self._look[name] = (look[0], look[1], look[2], now)
+            self.sock.sendto(look[1], self.addr)
+        if not self._await(self._look, name, now + self.poll_wait_s):
+            self.looks_late += 1
+            return POSE_PENDING
+        return self._pose(name)
+
+    def _pose(self, name: str) -> dict[str, float] | None:
+        """The answer to the latest look for ``name``, taken (the next look asks the robot again)."""
+        return self._poses.pop(name, None)
 
     def close(self) -> None:
         self.sock.close()

@@ -28,6 +28,7 @@ reply came for ``comm_timeout_s`` after the first one (``\\CommTimeout``).
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import select
@@ -140,6 +141,15 @@ class _ArmState:
     ended_by: str = ""
 
 
+def _op(request: bytes) -> object:
+    """The ``op`` of a side-channel request (None if it is not a JSON object)."""
+    try:
+        req = json.loads(request.decode("utf-8"))
+    except ValueError:
+        return None
+    return req.get("op") if isinstance(req, dict) else None
+
+
 class FakeYuMi:
     """The fake controller around a plant (a RobotInterface with 14 YuMi joints, left arm first)."""
 
@@ -181,6 +191,9 @@ class FakeYuMi:
         self.tick = 0
         self.lockstep_timeouts = 0
         self.side_requests = 0
+        #: looks answered later (FaultPlan.look_delay_ticks): (due tick, reply, address)
+        self._looks_due: list[tuple[int, bytes, object]] = []
+        self.looks_delayed = 0
         self.late_ticks = 0
         self.torque_sent = 0
         self.q_log: list[np.ndarray] = []
@@ -242,6 +255,8 @@ class FakeYuMi:
             if self._orphaned():
                 break
             self._send_phase()
+            if self._looks_due:
+                self._answer_looks()
             if cfg.clock == "lockstep":
                 self._wait_lockstep()
             else:
@@ -408,10 +423,26 @@ class FakeYuMi:
             self.side_requests += 1
             reply = handle(data, getattr(self.plant, "grippers", None), getattr(self.plant, "poses", None),
                            getattr(self.plant, "side_ops", None))
-            try:
-                self.side.sendto(reply, addr)
-            except OSError:
-                pass
+            if self.faults.look_delay_ticks and _op(data) == "named_pose":
+                self._looks_due.append((self.tick + self.faults.look_delay_ticks, reply, addr))
+                self.looks_delayed += 1
+                continue
+            self._side_send(reply, addr)
+
+    def _side_send(self, reply: bytes, addr) -> None:
+        assert self.side is not None
+        try:
+            self.side.sendto(reply, addr)
+        except OSError:
+            pass
+
+    def _answer_looks(self) -> None:
+        """Send the delayed looks that are due at this tick."""
+        due = [x for x in self._looks_due if x[0] <= self.tick]
+        if due:
+            self._looks_due = [x for x in self._looks_due if x[0] > self.tick]
+            for _, reply, addr in due:
+                self._side_send(reply, addr)
 
     def _take_replies(self, arm: _ArmState) -> None:
         f, k = self.faults, self.tick
@@ -523,7 +554,8 @@ class FakeYuMi:
     # ------------------------------------------------------------------ figures
     def stats(self) -> dict:
         out: dict = {"ticks": self.tick, "lockstep_timeouts": self.lockstep_timeouts, "late_ticks": self.late_ticks,
-                     "side_requests": self.side_requests, "torque_sent": self.torque_sent}
+                     "side_requests": self.side_requests, "looks_delayed": self.looks_delayed,
+                     "torque_sent": self.torque_sent}
         for a in self.arms:
             out[a.name] = {"sent": a.sent, "replies": a.replies, "replies_bad": a.replies_bad,
                            "replies_dropped": a.replies_dropped, "nonfinite_received": a.nonfinite_received,

@@ -51,6 +51,9 @@ class FaultPlan:
     restarts: tuple = ()
     #: rad added to every joint while a restart's robot is down (someone jogged it)
     jog_on_restart: float = 0.0
+    #: a look (the side channel's ``named_pose``) is answered this many ticks after it came: a camera
+    #: still looking; the pose is the scene's when it was asked
+    look_delay_ticks: int = 0
     _rng: np.random.Generator = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -60,6 +63,8 @@ class FaultPlan:
                 raise ConfigError(f"{name} is a probability in [0, 1], got {p}")
         if self.delay_to_pc_ticks < 0:
             raise ConfigError("delay_to_pc_ticks must be >= 0")
+        if self.look_delay_ticks < 0:
+            raise ConfigError("look_delay_ticks must be >= 0")
         self.bursts_to_pc = _spans(self.bursts_to_pc)
         self.bursts_to_robot = _spans(self.bursts_to_robot)
         self.outages = _spans(self.outages)
