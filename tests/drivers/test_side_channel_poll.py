@@ -390,3 +390,33 @@ def test_a_look_nobody_answers_is_resent_and_then_a_link_failure() -> None:
             c.close()
     assert len(answers) >= 2 and all(a is POSE_PENDING for a in answers)
     assert len(seen) >= 2 and len({r["id"] for r in seen}) == 1  # the same request re-sent
+
+
+def test_a_reply_whose_id_is_not_an_integer_is_not_the_answer_to_request_1() -> None:
+    """JSON's ``true`` is an int to Python and equal to 1: a garbled reply ``{"id": true, ...}`` must
+    not answer the first request."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(2.0)
+    c = _fast_client(sock.getsockname()[1])
+    try:
+        c.set_gripper("left", True)  # request 1: no answer within its wait
+        data, addr = sock.recvfrom(8192)
+        assert json.loads(data)["id"] == 1
+        sock.sendto(b'{"id": true, "ok": false, "error": "garbled"}', addr)
+        sock.sendto(b'{"id": 1.0, "ok": false, "error": "garbled"}', addr)
+        time.sleep(0.01)
+        assert c.gripper_busy("left") is True  # neither refused it: the command still awaits its answer
+        sock.sendto(b'{"id": 1, "ok": true}', addr)
+        sock.settimeout(0.005)
+        ops = []
+        for _ in range(100):  # the real answer acknowledges it: the polls begin
+            c.gripper_busy("left")
+            with contextlib.suppress(TimeoutError):
+                ops.append(json.loads(sock.recvfrom(8192)[0])["op"])
+            if "gripper_busy" in ops:
+                break
+        assert "gripper_busy" in ops
+    finally:
+        c.close()
+        sock.close()

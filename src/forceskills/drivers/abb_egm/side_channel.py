@@ -141,7 +141,7 @@ class SideChannelClient:
             end = time.monotonic() + self.timeout_s
             while (data := self._receive(end)) is not None:
                 rep = self._decode(data)
-                if rep is not None and rep.get("id") == rid:
+                if rep is not None and type(rep.get("id")) is int and rep.get("id") == rid:  # noqa: E721
                     if not rep.get("ok"):
                         raise SideChannelError(f"side channel {op}: {rep.get('error', 'failed')}")
                     return rep
@@ -157,20 +157,22 @@ class SideChannelClient:
         if not isinstance(rep, dict):
             return None
         rid = rep.get("id")
-        command = self._command_names.pop(rid, None) if isinstance(rid, int) else None
+        if type(rid) is not int:  # noqa: E721 - JSON's true is an int to Python and equals request 1
+            rid = None
+        command = self._command_names.pop(rid, None) if rid is not None else None
         if command is not None:
             self._command.pop(command, None)
             if not rep.get("ok"):
                 raise SideChannelError(f"side channel set_gripper: {rep.get('error', 'failed')}")
             return rep
-        look = self._look_names.pop(rid, None) if isinstance(rid, int) else None
+        look = self._look_names.pop(rid, None) if rid is not None else None
         if look is not None:
             self._look.pop(look, None)
             if not rep.get("ok"):
                 raise SideChannelError(f"side channel named_pose: {rep.get('error', 'failed')}")
             self._poses[look] = _pose_values(look, rep.get("pose"))
             return rep
-        name = self._poll_names.pop(rid, None) if isinstance(rid, int) else None
+        name = self._poll_names.pop(rid, None) if rid is not None else None
         if name is not None:
             self._poll.pop(name, None)
             if not rep.get("ok"):
