@@ -420,3 +420,20 @@ def test_a_reply_whose_id_is_not_an_integer_is_not_the_answer_to_request_1() -> 
     finally:
         c.close()
         sock.close()
+
+
+@pytest.mark.parametrize("ask", ["set_gripper", "gripper_busy", "named_pose"])
+def test_a_datagram_the_network_refuses_is_a_link_failure_not_an_os_error(ask: str) -> None:
+    """sendto raising (a network down, unreachable; here port 0, which Linux refuses) must reach the
+    cell as a LinkFailure, which it latches as ``communication``: an OSError would leave the loop."""
+    c = SideChannelClient("127.0.0.1", 0, timeout_s=0.05, retries=3, poll_wait_s=0.005)
+    try:
+        with pytest.raises(LinkFailure, match="cannot send"):
+            if ask == "set_gripper":
+                c.set_gripper("left", True)
+            elif ask == "gripper_busy":
+                c.gripper_busy("left")
+            else:
+                c.named_pose("appr_ins")
+    finally:
+        c.close()

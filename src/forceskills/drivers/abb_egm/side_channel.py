@@ -137,7 +137,7 @@ class SideChannelClient:
         for attempt in range(self.retries):
             if attempt:
                 self.resent += 1
-            self.sock.sendto(payload, self.addr)
+            self._send(payload)
             end = time.monotonic() + self.timeout_s
             while (data := self._receive(end)) is not None:
                 rep = self._decode(data)
@@ -192,7 +192,7 @@ class SideChannelClient:
         rid, payload = self._request("set_gripper", name=name, closed=bool(closed))
         self._command[name] = (rid, payload, now, now)
         self._command_names[rid] = name
-        self.sock.sendto(payload, self.addr)
+        self._send(payload)
         if not self._await(self._command, name, now + self.poll_wait_s):
             self.commands_late += 1
 
@@ -211,7 +211,7 @@ class SideChannelClient:
             if now - command[3] > self.timeout_s:
                 self.resent += 1
                 self._command[name] = (command[0], command[1], command[2], now)
-                self.sock.sendto(command[1], self.addr)
+                self._send(command[1])
             if not self._await(self._command, name, now + self.poll_wait_s):
                 self.commands_late += 1
             return True  # acknowledged or not, moving: its first poll goes out next cycle
@@ -224,11 +224,11 @@ class SideChannelClient:
             rid, payload = self._request("gripper_busy", name=name)
             self._poll[name] = (rid, payload, now, now)
             self._poll_names[rid] = name
-            self.sock.sendto(payload, self.addr)
+            self._send(payload)
         elif now - poll[3] > self.timeout_s:  # its reply was lost: the same request again
             self.resent += 1
             self._poll[name] = (poll[0], poll[1], poll[2], now)
-            self.sock.sendto(poll[1], self.addr)
+            self._send(poll[1])
         if not self._await(self._poll, name, now + self.poll_wait_s):
             self.polls_late += 1
         return self._busy.get(name, True)
@@ -242,6 +242,15 @@ class SideChannelClient:
                 return False
             self._decode(data)
         return True
+
+    def _send(self, payload: bytes) -> None:
+        """One datagram to the robot; a network that refuses it (unreachable, down) is a LinkFailure,
+        which the cell latches as ``communication``, not an exception out of the loop."""
+        try:
+            self.sock.sendto(payload, self.addr)
+        except OSError as exc:
+            raise LinkFailure(f"side channel at {self.addr[0]}:{self.addr[1]}: cannot send: "
+                              f"{exc.strerror or exc}") from None
 
     def _receive(self, end: float) -> bytes | None:
         """One datagram before the monotonic time ``end`` (None: none came, or the port refused)."""
@@ -278,7 +287,7 @@ class SideChannelClient:
             rid, payload = self._request("named_pose", name=name)
             self._look[name] = (rid, payload, now, now)
             self._look_names[rid] = name
-            self.sock.sendto(payload, self.addr)
+            self._send(payload)
         elif now - look[2] > self.timeout_s * self.retries:
             self._look.pop(name, None)
             self._look_names.pop(look[0], None)
@@ -287,7 +296,7 @@ class SideChannelClient:
         elif now - look[3] > self.timeout_s:  # its reply was lost: the same request again
             self.resent += 1
             self._look[name] = (look[0], look[1], look[2], now)
-            self.sock.sendto(look[1], self.addr)
+            self._send(look[1])
         if not self._await(self._look, name, now + self.poll_wait_s):
             self.looks_late += 1
             return POSE_PENDING
