@@ -6,7 +6,9 @@ real robot depends on it and on nothing else of forceskills. A robot is a
 :class:`Measurement`, ``write(q_ref, q̇_ref)`` sends joint references, and
 ``close()`` ends the session. Grippers (:class:`GripperPort`) and pose sources
 (:class:`PoseSource`: named poses, a camera's look-and-move) are separate
-small ports. ``forceskills.runtime`` composes them with the controller.
+small ports; none may block the control loop (a look not answered within a
+cycle is :data:`POSE_PENDING`, asked again next cycle). ``forceskills.runtime``
+composes them with the controller.
 """
 
 from forceskills.hal.robot import (
