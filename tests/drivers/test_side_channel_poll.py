@@ -1,5 +1,6 @@
-"""The side channel's gripper poll never stalls a control cycle: a local UDP server on 127.0.0.1 that
-answers at once, late, never, or with a refusal. No timing is asserted: what a poll returns is."""
+"""The side channel never stalls a control cycle: its gripper polls, gripper commands and looks (named
+poses) against a local UDP server on 127.0.0.1 that answers at once, late, never, or with a refusal.
+No timing is asserted: what a call returns, and what the server saw, is."""
 
 from __future__ import annotations
 
@@ -8,17 +9,21 @@ import json
 import socket
 import threading
 import time
-from typing import Iterator
+from typing import Callable, Iterator
 
 import pytest
 
 from forceskills.drivers.abb_egm.side_channel import SideChannelClient, SideChannelError
 from forceskills.hal import LinkFailure
 
+#: what a test server does with one request: [] drops it, else (delay s, reply bytes) per datagram to send
+Respond = Callable[[dict], list[tuple[float, bytes]]]
+
 
 @contextlib.contextmanager
-def _server(mode: str, delay_s: float = 0.0) -> Iterator[tuple[int, list[dict]]]:
-    """Answers gripper_busy with busy = False: at once, after ``delay_s``, never ("drop") or with an error."""
+def _udp_server(respond: Respond) -> Iterator[tuple[int, list[dict]]]:
+    """A side-channel server on 127.0.0.1 (port chosen by the OS) in a thread: every request is kept in
+    ``seen`` and answered as ``respond`` says (late replies on timers); stopped and closed on exit."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     sock.settimeout(0.02)
@@ -34,19 +39,13 @@ def _server(mode: str, delay_s: float = 0.0) -> Iterator[tuple[int, list[dict]]]
                 continue
             req = json.loads(data)
             seen.append(req)
-            rep = {"id": req["id"], "ok": True}
-            if req["op"] == "gripper_busy":
-                rep = {"id": req["id"], "ok": True, "busy": False} if mode != "refuse" else \
-                    {"id": req["id"], "ok": False, "error": "no gripper 'middle'"}
-            out = json.dumps(rep).encode()
-            if mode == "drop" and req["op"] == "gripper_busy":
-                continue
-            if mode == "delay" and req["op"] == "gripper_busy":
-                t = threading.Timer(delay_s, sock.sendto, (out, addr))
-                timers.append(t)
-                t.start()
-            else:
-                sock.sendto(out, addr)
+            for delay_s, out in respond(req):
+                if delay_s > 0:
+                    t = threading.Timer(delay_s, sock.sendto, (out, addr))
+                    timers.append(t)
+                    t.start()
+                else:
+                    sock.sendto(out, addr)
 
     th = threading.Thread(target=serve, daemon=True)
     th.start()
@@ -58,6 +57,25 @@ def _server(mode: str, delay_s: float = 0.0) -> Iterator[tuple[int, list[dict]]]
             t.cancel()
         th.join(timeout=2.0)
         sock.close()
+
+
+def _reply(**rep: object) -> bytes:
+    return json.dumps(rep).encode()
+
+
+def _server(mode: str, delay_s: float = 0.0) -> contextlib.AbstractContextManager[tuple[int, list[dict]]]:
+    """Answers gripper_busy with busy = False: at once, after ``delay_s``, never ("drop") or with an error."""
+
+    def respond(req: dict) -> list[tuple[float, bytes]]:
+        if req["op"] != "gripper_busy":
+            return [(0.0, _reply(id=req["id"], ok=True))]
+        if mode == "drop":
+            return []
+        out = _reply(id=req["id"], ok=True, busy=False) if mode != "refuse" else \
+            _reply(id=req["id"], ok=False, error="no gripper 'middle'")
+        return [(delay_s if mode == "delay" else 0.0, out)]
+
+    return _udp_server(respond)
 
 
 def _client(port: int, timeout_s: float = 0.2) -> SideChannelClient:
@@ -141,61 +159,30 @@ def test_a_new_command_forgets_the_answer_to_the_poll_before_it() -> None:
 
 
 # ------------------------------------------------------------ gripper commands
-@contextlib.contextmanager
 def _gripper_server(drop_sets: int = 0, set_delay_s: float = 0.0, refuse: bool = False,
-                    polls_moving: int = 2) -> Iterator[tuple[int, list[dict]]]:
+                    polls_moving: int = 2) -> contextlib.AbstractContextManager[tuple[int, list[dict]]]:
     """A gripper as a robot serves it: a command starts a motion that its next ``polls_moving`` polls
-    report busy; before any command the gripper is at rest. The first ``drop_sets`` commands are lost;
-    acknowledgements come after ``set_delay_s``; ``refuse``: every command is refused."""
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind(("127.0.0.1", 0))
-    sock.settimeout(0.02)
-    seen: list[dict] = []
-    stop = threading.Event()
-    timers: list[threading.Timer] = []
+    report busy; before any command the gripper is at rest. The first ``drop_sets`` commands are lost
+    (marked ``lost`` in ``seen``); acknowledgements come after ``set_delay_s``; ``refuse``: every
+    command is refused."""
     moving: dict[str, int] = {}
     dropped = [0]
 
-    def serve() -> None:
-        while not stop.is_set():
-            try:
-                data, addr = sock.recvfrom(8192)
-            except (TimeoutError, OSError):
-                continue
-            req = json.loads(data)
-            seen.append(req)
-            if req["op"] == "set_gripper":
-                if dropped[0] < drop_sets:
-                    dropped[0] += 1
-                    seen[-1] = {**req, "lost": True}
-                    continue
-                if refuse:
-                    rep = {"id": req["id"], "ok": False, "error": f"no gripper '{req['name']}'"}
-                else:
-                    moving[req["name"]] = polls_moving
-                    rep = {"id": req["id"], "ok": True}
-                out = json.dumps(rep).encode()
-                if set_delay_s > 0:
-                    t = threading.Timer(set_delay_s, sock.sendto, (out, addr))
-                    timers.append(t)
-                    t.start()
-                else:
-                    sock.sendto(out, addr)
-            else:  # gripper_busy
-                left = moving.get(req["name"], 0)
-                moving[req["name"]] = max(0, left - 1)
-                sock.sendto(json.dumps({"id": req["id"], "ok": True, "busy": left > 0}).encode(), addr)
+    def respond(req: dict) -> list[tuple[float, bytes]]:
+        if req["op"] == "set_gripper":
+            if dropped[0] < drop_sets:
+                dropped[0] += 1
+                req["lost"] = True  # the dict kept in seen
+                return []
+            if refuse:
+                return [(set_delay_s, _reply(id=req["id"], ok=False, error=f"no gripper '{req['name']}'"))]
+            moving[req["name"]] = polls_moving
+            return [(set_delay_s, _reply(id=req["id"], ok=True))]
+        left = moving.get(req["name"], 0)  # gripper_busy
+        moving[req["name"]] = max(0, left - 1)
+        return [(0.0, _reply(id=req["id"], ok=True, busy=left > 0))]
 
-    th = threading.Thread(target=serve, daemon=True)
-    th.start()
-    try:
-        yield sock.getsockname()[1], seen
-    finally:
-        stop.set()
-        for t in timers:
-            t.cancel()
-        th.join(timeout=2.0)
-        sock.close()
+    return _udp_server(respond)
 
 
 def _fast_client(port: int) -> SideChannelClient:
@@ -270,48 +257,23 @@ def test_a_late_refusal_is_raised_by_a_later_poll() -> None:
 
 
 # ------------------------------------------------------------ looks (named poses)
-@contextlib.contextmanager
 def _look_server(pose: object, delay_s: float = 0.0, answer: bool = True,
-                 refuse: bool = False) -> Iterator[tuple[int, list[dict]]]:
+                 refuse: bool = False) -> contextlib.AbstractContextManager[tuple[int, list[dict]]]:
     """Answers named_pose with ``pose`` (raw JSON text when a str) after ``delay_s``; never when not
     ``answer``; with an error when ``refuse``."""
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind(("127.0.0.1", 0))
-    sock.settimeout(0.02)
-    seen: list[dict] = []
-    stop = threading.Event()
-    timers: list[threading.Timer] = []
 
-    def serve() -> None:
-        while not stop.is_set():
-            try:
-                data, addr = sock.recvfrom(8192)
-            except (TimeoutError, OSError):
-                continue
-            req = json.loads(data)
-            seen.append(req)
-            if not answer:
-                continue
-            if refuse:
-                out = json.dumps({"id": req["id"], "ok": False, "error": "the camera sees no part"}).encode()
-            elif isinstance(pose, str):
-                out = ('{"id": %d, "ok": true, "pose": %s}' % (req["id"], pose)).encode()
-            else:
-                out = json.dumps({"id": req["id"], "ok": True, "pose": pose}).encode()
-            t = threading.Timer(delay_s, sock.sendto, (out, addr))
-            timers.append(t)
-            t.start()
+    def respond(req: dict) -> list[tuple[float, bytes]]:
+        if not answer:
+            return []
+        if refuse:
+            out = _reply(id=req["id"], ok=False, error="the camera sees no part")
+        elif isinstance(pose, str):
+            out = ('{"id": %d, "ok": true, "pose": %s}' % (req["id"], pose)).encode()
+        else:
+            out = _reply(id=req["id"], ok=True, pose=pose)
+        return [(delay_s, out)]
 
-    th = threading.Thread(target=serve, daemon=True)
-    th.start()
-    try:
-        yield sock.getsockname()[1], seen
-    finally:
-        stop.set()
-        for t in timers:
-            t.cancel()
-        th.join(timeout=2.0)
-        sock.close()
+    return _udp_server(respond)
 
 
 def _look_until_answered(c: SideChannelClient, name: str, limit: int = 400) -> tuple[object, int]:
