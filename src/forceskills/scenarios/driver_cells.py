@@ -36,7 +36,7 @@ from typing import Any, Callable
 import numpy as np
 
 from forceskills.errors import ConfigError, ForceSkillsError
-from forceskills.hal import POSE_PENDING, LinkFailure
+from forceskills.hal import POSE_PENDING, LinkFailure, PosePending
 from forceskills.runtime.realtime import CpuTaken, RealtimeOptions
 from forceskills.scenarios.registry import Param, RunOptions, ScenarioOutcome
 
@@ -340,13 +340,12 @@ class _SidePorts:
             self._lost(exc)
             return True
 
-    def named_pose(self, name: str) -> Any:
+    def named_pose(self, name: str) -> dict[str, float] | None | PosePending:
         try:
             return self.client.named_pose(name)  # a pose, None, or POSE_PENDING (asked again next cycle)
         except LinkFailure as exc:
             self._lost(exc)
             return POSE_PENDING  # the fault ends the program at the next read; nothing moves meanwhile
-            return None
 
 
 def _ports(text: str) -> tuple[int, int]:
