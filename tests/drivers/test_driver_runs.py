@@ -389,10 +389,12 @@ def test_a_slow_look_through_egm_holds_the_state_and_the_insertion_goes_on(tmp_p
     print(f"\nlook 30 ticks late: {m['pose_wait_cycles']} cycles held, insertion {m['insertion_time_s']:.3f} s")
 
 
-def test_a_look_never_answered_through_egm_ends_in_communication_with_the_arms_held(tmp_path) -> None:
-    """The fake holds every look back for good: the state holds while the side channel re-sends it, and
-    after its tries (5 × 2 s of wall time in lockstep) the program ends in 'failed' with the fault
-    ``communication``, exit 1, the arms at rest, nothing non-finite sent."""
+def test_a_look_never_answered_through_egm_ends_the_program_failed_with_the_arms_held(tmp_path) -> None:
+    """The fake holds every look back for good. The state holds while the side channel re-sends the look;
+    the program then ends in 'failed', exit 1, the arms at rest, nothing non-finite sent. Which ends it
+    first is a race of two clocks: the side channel's tries (5 × 2 s of wall time in lockstep, then the
+    fault ``communication``) or the state's own 10 s guard on robot time (lockstep runs at about real
+    time here). Both are asserted as what they are."""
     rep = tmp_path / "r.json"
     out = subprocess.run([*CLI, "run", "peg-in-hole", "--set", "robot=egm-fake", "--set", "egm_clock=lockstep",
                           "--set", "egm_look_delay_ticks=100000", "--report", str(rep)],
@@ -402,7 +404,12 @@ def test_a_look_never_answered_through_egm_ends_in_communication_with_the_arms_h
     r = json.loads(rep.read_text())
     m = r["metrics"]
     assert [e["state"] for e in r["trace"]] == ["approach", "failed"], r["trace"]
-    assert "no reply to named_pose after 5 tries" in r["trace"][-1]["reason"]
-    assert m["fault"] == "communication" and m["fake_nonfinite_received"] == 0
-    assert m["side_channel_late"]["resent"] == 4 and m["pose_wait_cycles"] > 100
+    reason = r["trace"][-1]["reason"]
+    if m["fault"]:
+        assert m["fault"] == "communication" and "no reply to named_pose after 5 tries" in reason
+        assert m["side_channel_late"]["resent"] == 4
+    else:
+        assert reason == "timeout 10 s" and m["side_channel_late"]["resent"] >= 1
+    print(f"\na look never answered: {reason!r} after {m['pose_wait_cycles']} cycles held")
+    assert m["pose_wait_cycles"] > 100 and m["fake_nonfinite_received"] == 0
     assert m["final_joint_speed_rad_s"] < 1e-3
