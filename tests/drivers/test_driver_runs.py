@@ -349,15 +349,20 @@ def test_franky_sim_peg_in_hole_from_the_command_line(tmp_path) -> None:
         assert m["insertion_depth_mm"] > 0.0  # the program ran into the bore: the insertion moved the peg
 
 
-def test_a_refused_gripper_command_through_egm_is_a_named_failure(tmp_path) -> None:
-    """The fake refuses a gripper it does not have. The command waits for its answer at most 2 ms
-    (side_channel.py), so the refusal comes back within that wait or on a later cycle's poll: either
-    way the program ends in 'failed' with the fault ``side_channel``, exit 1, no traceback, nothing
-    non-finite sent."""
+def _bad_gripper_program(tmp_path: Path) -> Path:
     program = tmp_path / "bad_gripper.task"
     text = (ROOT / "examples" / "plunger_insertion.task").read_text()
     assert "OpenGripper follower" in text
     program.write_text(text.replace("OpenGripper follower", "OpenGripper middle"))
+    return program
+
+
+def test_a_refused_gripper_command_through_egm_is_a_named_failure(tmp_path) -> None:
+    """The fake refuses a gripper it does not have. Only the robot knows its grippers here, so the
+    program starts; the command waits for its answer at most 2 ms (side_channel.py), and the refusal
+    comes back within that wait or on a later cycle's poll: either way the program ends in 'failed'
+    with the fault ``side_channel``, exit 1, no traceback, nothing non-finite sent."""
+    program = _bad_gripper_program(tmp_path)
     rep = tmp_path / "r.json"
     out = subprocess.run([*CLI, "run", "peg-in-hole", "--set", "robot=egm-fake", "--set", "egm_clock=lockstep",
                           "--set", f"program={program}", "--report", str(rep)],
@@ -413,3 +418,23 @@ def test_a_look_never_answered_through_egm_ends_the_program_failed_with_the_arms
     print(f"\na look never answered: {reason!r} after {m['pose_wait_cycles']} cycles held")
     assert m["pose_wait_cycles"] > 100 and m["fake_nonfinite_received"] == 0
     assert m["final_joint_speed_rad_s"] < 1e-3
+
+
+@pytest.mark.parametrize("robot", ["sim", "franky-sim"])
+def test_a_gripper_the_cell_does_not_have_is_refused_before_motion(tmp_path, robot: str) -> None:
+    """A cell that knows its grippers (the simulated pipette cell's, the Franka Hand's) refuses a program
+    naming another in one line, exit 2, before the first cycle. Before, the simulation ran to the state
+    that opens the gripper and raised there, in its loop (5.7 s of motion through franky-sim)."""
+    if robot == "franky-sim":
+        pytest.importorskip("pylibfranka")
+        pytest.importorskip("franky_sim")
+    rep = tmp_path / "r.json"
+    args = ["--set", "robot=franky-sim"] if robot == "franky-sim" else []
+    out = subprocess.run([*CLI, "run", "peg-in-hole", *args, "--set", f"program={_bad_gripper_program(tmp_path)}",
+                          "--report", str(rep)], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert "Traceback" not in out.stderr
+    line = out.stderr.strip().splitlines()[-1]
+    assert line.startswith("forceskills: error: program 'plunger_insertion', state 'release': "), line
+    assert "'middle'" in line and "t =" not in out.stdout  # no cycle ran: no progress line
+    assert not rep.exists()

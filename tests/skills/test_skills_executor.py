@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -413,6 +414,43 @@ def test_a_look_that_answers_none_later_takes_the_fallback_or_fails(rig: Rig) ->
         else:
             assert res.final_state == "failed"
             assert res.trace[-1]["reason"] == "pose 'measured' is not provided by the cell"
+
+
+class NamedGrippers:
+    """A gripper port that knows its names (as the Franka Hand's and the simulated cells' do)."""
+
+    def __init__(self, names: tuple[str, ...]) -> None:
+        self.names = names
+        self.commands: list[tuple[str, bool]] = []
+
+    def gripper_refusal(self, name: str) -> str | None:
+        return None if name in self.names else f"no gripper '{name}' here ({', '.join(self.names)})"
+
+    def set_gripper(self, name: str, closed: bool) -> None:
+        self.commands.append((name, closed))
+
+    def gripper_busy(self, name: str) -> bool:
+        return False
+
+
+@pytest.mark.parametrize("grippers", [None, ("leader",)])
+def test_a_gripper_the_cell_does_not_have_is_refused_before_the_first_cycle(rig: Rig, grippers) -> None:
+    """Before, the program ran to the state that commands the gripper and raised there, in the loop."""
+    c, x0 = make(rig)
+    cell = make_kinematic_cell(c, rig.q0)
+    port = None if grippers is None else NamedGrippers(grippers)
+    cell.cell.grippers = port
+    prog = Program("grip", (State("move", MoveAlong("z", 0.01), (Timeout(0.2, "grasp"),)),
+                            State("grasp", CloseGripper("follower")), Success("done")))
+    q_before = cell.plant.q.copy()
+    want = "this cell has no gripper" if grippers is None else "no gripper 'follower' here (leader)"
+    with pytest.raises(BindError, match=rf"program 'grip', state 'grasp': .*{re.escape(want)}"):
+        run(prog, cell.cell, 1.0)
+    assert np.array_equal(cell.plant.q, q_before)  # no cycle ran
+    if port is not None:
+        assert port.commands == []
+        port.names = ("leader", "follower")  # a cell that has it runs the same program
+        assert run(prog, cell.cell, 1.0).success and port.commands == [("follower", True)]
 
 
 def test_dwell_for_holds_the_guard(rig: Rig) -> None:

@@ -97,7 +97,11 @@ class RobotInterface(Protocol):
 
 @runtime_checkable
 class GripperPort(Protocol):
-    """Grippers by name (``"left"``/``"right"``, ``"leader"``/``"follower"``, or a driver's own names)."""
+    """Grippers by name (``"left"``/``"right"``, ``"leader"``/``"follower"``, or a driver's own names).
+
+    A port that knows its names locally may also have ``gripper_refusal(name) -> str | None``
+    (why ``name`` is not one of them; None when it is): a program naming another is then refused
+    before motion. Without it (a robot that answers for itself) the robot's refusal is a fault."""
 
     def set_gripper(self, name: str, closed: bool) -> None:
         """Start closing (grasping) or opening a gripper; returns at once."""

@@ -277,6 +277,15 @@ class Cell:
     def gripper_busy(self, name: str) -> bool:
         return self.grippers is not None and self.grippers.gripper_busy(name)
 
+    def gripper_refusal(self, name: str) -> str | None:
+        """Why this cell cannot command gripper ``name`` (None: it can, or only the robot knows). The
+        executor asks before motion, so a program naming a gripper the cell lacks is refused in a line
+        instead of failing in its loop."""
+        if self.grippers is None:
+            return f"gripper '{name}': this cell has no gripper"
+        ask = getattr(self.grippers, "gripper_refusal", None)
+        return ask(name) if callable(ask) else None
+
     def named_pose(self, name: str) -> dict[str, float] | None | PosePending:
         return None if self.poses is None else self.poses.named_pose(name)
 

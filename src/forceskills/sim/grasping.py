@@ -121,6 +121,14 @@ class WeldGrippers:
             raise ConfigError(f"this cell has no {s} gripper")
         return s
 
+    def gripper_refusal(self, name: str) -> str | None:
+        """Why ``name`` is not a gripper of this cell (None when it is)."""
+        try:
+            self.side(name)
+        except ConfigError as exc:
+            return str(exc)
+        return None
+
     def set_gripper(self, name: str, closed: bool) -> None:
         """Close (grasp) or open (release) a gripper ('left'/'right', 'leader'/'follower')."""
         g = self.state[self.side(name)]

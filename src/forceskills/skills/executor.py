@@ -60,7 +60,7 @@ from forceskills.skills.diagnostics import BindError
 from forceskills.skills.guards import Compiled, Condition, GuardInputs, compile_condition, needs_kinematics
 from forceskills.skills.port import CellPort
 from forceskills.skills.program import Pose, Program, State, StateKind
-from forceskills.skills.vocabulary import SkillPlan, Stop, plan_parts
+from forceskills.skills.vocabulary import SkillPlan, Stop, grippers_used, plan_parts
 
 
 class _Ctx:
@@ -114,6 +114,8 @@ class BoundState:
     wrench_guarded: bool = False
     #: the axes the state's Stop parts stop: their command starts from the robot's velocity
     stop_axes: tuple[int, ...] = ()
+    #: the gripper names the state commands (refused before motion on a cell that does not know one)
+    grippers: tuple[str, ...] = ()
 
     @property
     def terminal(self) -> bool:
@@ -227,6 +229,7 @@ def _bind_state(b: BoundState, s: State, program: Program, ctx: _Ctx, holds: lis
     b.wrench_guarded = any(_reads_wrench(t.guard) for t in s.transitions)
     b.stop_axes = tuple(sorted({i for part, p in zip(s.skill.parts(), b.plans) if isinstance(part, Stop)
                                 for i, c in p.commands.items() if cmds[i] is c}))
+    b.grippers = grippers_used(s.skill)
 
 
 def _reads_wrench(cond: Condition) -> bool:
@@ -334,6 +337,13 @@ class Executor:
             raise BindError(f"program '{bound.program.name}', state '{needs.name}': {needs.needs_wrench} needs a "
                             "wrench, and this cell has none (no torque measurement, robot estimate or force "
                             "sensor)")
+        refusal = getattr(cell, "gripper_refusal", None)
+        if callable(refusal):  # a gripper the cell does not have: refused here, not raised in the loop
+            for s in bound.states:
+                for g in s.grippers:
+                    why = refusal(g)
+                    if why:
+                        raise BindError(f"program '{bound.program.name}', state '{s.name}': {why}")
         self.on_cycle = on_cycle
         self.trace: list[dict[str, AnyType]] = []
         self.state: BoundState = bound.states[0]

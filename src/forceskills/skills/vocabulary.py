@@ -658,6 +658,11 @@ class _GripperAction(Skill):
         return f"{type(self).__name__} {self.gripper}"
 
 
+def grippers_used(skill: Skill) -> tuple[str, ...]:
+    """The gripper names a skill's parts command, in order (checked against a cell's before motion)."""
+    return tuple(p.gripper for p in skill.parts() if isinstance(p, _GripperAction))
+
+
 @dataclass(frozen=True)
 class OpenGripper(_GripperAction):
     """Open a gripper (6.2 step 5 "Opening follower gripper", 7.2 step 5); the axes hold."""

@@ -76,9 +76,16 @@ class FrankaGripper:
             return {"error": "the gripper process ended"}
         return None
 
-    def _name(self, name: str) -> None:
+    def gripper_refusal(self, name: str) -> str | None:
+        """Why ``name`` is not this hand's (None when it is): asked before motion."""
         if name not in self.config.names:
-            raise ConfigError(f"this cell's gripper is named {', '.join(self.config.names)}, not '{name}'")
+            return f"this cell's gripper is named {', '.join(self.config.names)}, not '{name}'"
+        return None
+
+    def _name(self, name: str) -> None:
+        why = self.gripper_refusal(name)
+        if why:
+            raise ConfigError(why)
 
     def set_gripper(self, name: str, closed: bool) -> None:
         """Start grasping (``closed``) or opening; returns at once."""
