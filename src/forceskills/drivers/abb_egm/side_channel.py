@@ -88,6 +88,34 @@ def _pose_values(name: str, pose: object) -> dict[str, float] | None:
     return out
 
 
+class _Outstanding:
+    """The requests of one kind (``op``) sent from inside the loop and not answered yet, one per key (a
+    gripper's name, a pose's): (id, datagram, first sent, last sent), by key and by id; ``late``
+    counts the cycles whose wait ended before the answer."""
+
+    def __init__(self, op: str) -> None:
+        self.op = op
+        self.by_key: dict[str, tuple[int, bytes, float, float]] = {}
+        self.by_id: dict[int, str] = {}
+        self.late = 0
+
+    def start(self, key: str, rid: int, payload: bytes, now: float) -> None:
+        self.by_key[key] = (rid, payload, now, now)
+        self.by_id[rid] = key
+
+    def take(self, rid: int | None) -> str | None:
+        """The key an answer with id ``rid`` belongs to (no longer outstanding), or None."""
+        key = self.by_id.pop(rid, None) if rid is not None else None
+        if key is not None:
+            self.by_key.pop(key, None)
+        return key
+
+    def forget(self, key: str) -> None:
+        req = self.by_key.pop(key, None)
+        if req is not None:
+            self.by_id.pop(req[0], None)
+
+
 class SideChannelClient:
     """Grippers and poses of a remote robot (a :class:`~forceskills.hal.GripperPort` and
     :class:`~forceskills.hal.PoseSource`)."""
@@ -97,31 +125,34 @@ class SideChannelClient:
         self.addr = (host, int(port))
         self.timeout_s = float(timeout_s)
         self.retries = int(retries)
-        #: how long a gripper poll waits for its reply inside a control cycle
+        #: how long a request from inside the loop (poll, command, look) waits for its reply in a cycle
         self.poll_wait_s = float(poll_wait_s)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1" if host.startswith("127.") else "0.0.0.0", 0))
         self._id = 0
         self.resent = 0
-        #: per gripper: the last state the robot reported, and the poll awaiting its answer
-        #: (id, its datagram, first sent, last sent)
+        #: per gripper: the last state the robot reported; per pose name: answers not yet taken
         self._busy: dict[str, bool] = {}
-        self._poll: dict[str, tuple[int, bytes, float, float]] = {}
-        self._poll_names: dict[int, str] = {}
-        #: per gripper: its command awaiting the robot's acknowledgement (id, datagram, first sent,
-        #: last sent), by id the gripper's name
-        self._command: dict[str, tuple[int, bytes, float, float]] = {}
-        self._command_names: dict[int, str] = {}
-        #: per pose name: the look awaiting its answer, by id the name, and answers not yet taken
-        self._look: dict[str, tuple[int, bytes, float, float]] = {}
-        self._look_names: dict[int, str] = {}
         self._poses: dict[str, dict | None] = {}
-        #: gripper polls answered only after their cycle's wait (the cycle used the last known state)
-        self.polls_late = 0
-        #: gripper commands acknowledged only after their cycle's wait (the gripper counted busy)
-        self.commands_late = 0
-        #: looks answered only after their cycle's wait (the state held; POSE_PENDING)
-        self.looks_late = 0
+        #: what is outstanding: gripper polls, gripper commands (awaiting their acknowledgement), looks
+        self._polls = _Outstanding("gripper_busy")
+        self._commands = _Outstanding("set_gripper")
+        self._looks = _Outstanding("named_pose")
+
+    @property
+    def polls_late(self) -> int:
+        """Gripper polls answered only after their cycle's wait (the cycle used the last known state)."""
+        return self._polls.late
+
+    @property
+    def commands_late(self) -> int:
+        """Gripper commands acknowledged only after their cycle's wait (the gripper counted busy)."""
+        return self._commands.late
+
+    @property
+    def looks_late(self) -> int:
+        """Looks answered only after their cycle's wait (the state held: POSE_PENDING)."""
+        return self._looks.late
 
     def call(self, op: str, **args) -> dict:
         """Any request (the plant's own operations); the reply, or LinkFailure."""
@@ -131,6 +162,10 @@ class SideChannelClient:
         """A new request: its id and its datagram (re-sent as it is when its reply is lost)."""
         self._id += 1
         return self._id, json.dumps({"id": self._id, "op": op, **args}).encode("utf-8")
+
+    def _no_reply(self, op: str) -> LinkFailure:
+        return LinkFailure(f"side channel at {self.addr[0]}:{self.addr[1]}: no reply to {op} "
+                           f"after {self.retries} tries")
 
     def _call(self, op: str, **args) -> dict:
         rid, payload = self._request(op, **args)
@@ -145,11 +180,11 @@ class SideChannelClient:
                     if not rep.get("ok"):
                         raise SideChannelError(f"side channel {op}: {rep.get('error', 'failed')}")
                     return rep
-        raise LinkFailure(f"side channel at {self.addr[0]}:{self.addr[1]}: no reply to {op} "
-                          f"after {self.retries} tries")
+        raise self._no_reply(op)
 
     def _decode(self, data: bytes) -> dict | None:
-        """A reply as a dict (None: not one); an answer to a gripper poll goes to that gripper's state."""
+        """A reply as a dict (None: not one); an answer to an outstanding request goes where it belongs
+        (a gripper's state, a pose), a refusal of one raises SideChannelError."""
         try:
             rep = json.loads(data.decode("utf-8"))
         except ValueError:
@@ -159,89 +194,66 @@ class SideChannelClient:
         rid = rep.get("id")
         if type(rid) is not int:  # noqa: E721 - JSON's true is an int to Python and equals request 1
             rid = None
-        command = self._command_names.pop(rid, None) if rid is not None else None
-        if command is not None:
-            self._command.pop(command, None)
+        for out in (self._commands, self._looks, self._polls):
+            key = out.take(rid)
+            if key is None:
+                continue
             if not rep.get("ok"):
-                raise SideChannelError(f"side channel set_gripper: {rep.get('error', 'failed')}")
-            return rep
-        look = self._look_names.pop(rid, None) if rid is not None else None
-        if look is not None:
-            self._look.pop(look, None)
-            if not rep.get("ok"):
-                raise SideChannelError(f"side channel named_pose: {rep.get('error', 'failed')}")
-            self._poses[look] = _pose_values(look, rep.get("pose"))
-            return rep
-        name = self._poll_names.pop(rid, None) if rid is not None else None
-        if name is not None:
-            self._poll.pop(name, None)
-            if not rep.get("ok"):
-                raise SideChannelError(f"side channel gripper_busy: {rep.get('error', 'failed')}")
-            self._busy[name] = bool(rep.get("busy"))
+                raise SideChannelError(f"side channel {out.op}: {rep.get('error', 'failed')}")
+            if out is self._looks:
+                self._poses[key] = _pose_values(key, rep.get("pose"))
+            elif out is self._polls:
+                self._busy[key] = bool(rep.get("busy"))
+            break
         return rep
+
+    def _ask(self, out: _Outstanding, key: str, now: float, **args) -> bool:
+        """Send ``out``'s request for ``key`` if none is outstanding, else keep it alive (re-sent after
+        ``timeout_s``; a LinkFailure after ``retries`` tries); then wait for its answer at most
+        ``poll_wait_s``. True when answered."""
+        req = out.by_key.get(key)
+        if req is None:
+            rid, payload = self._request(out.op, name=key, **args)
+            out.start(key, rid, payload, now)
+            self._send(payload)
+        elif now - req[2] > self.timeout_s * self.retries:
+            out.forget(key)
+            raise self._no_reply(out.op)
+        elif now - req[3] > self.timeout_s:  # its reply was lost: the same request again
+            self.resent += 1
+            out.by_key[key] = (req[0], req[1], req[2], now)
+            self._send(req[1])
+        end = now + self.poll_wait_s
+        while key in out.by_key:
+            data = self._receive(end)
+            if data is None:
+                out.late += 1
+                return False
+            self._decode(data)
+        return True
 
     def set_gripper(self, name: str, closed: bool) -> None:
         """Send the command and wait for its acknowledgement at most ``poll_wait_s``: a refusal
         that comes within the wait raises here (SideChannelError), a later one from
         :meth:`gripper_busy`, which re-sends a command still unacknowledged after ``timeout_s``.
         A new command for the same gripper replaces one still waiting (its answer is dropped)."""
-        self._forget_poll(name)
-        self._forget_command(name)
+        self._polls.forget(name)
+        self._commands.forget(name)
         self._busy[name] = True  # moving until the robot reports otherwise
-        now = time.monotonic()
-        rid, payload = self._request("set_gripper", name=name, closed=bool(closed))
-        self._command[name] = (rid, payload, now, now)
-        self._command_names[rid] = name
-        self._send(payload)
-        if not self._await(self._command, name, now + self.poll_wait_s):
-            self.commands_late += 1
+        self._ask(self._commands, name, time.monotonic(), closed=bool(closed))
 
     def gripper_busy(self, name: str) -> bool:
         """Whether gripper ``name`` is still moving, for this control cycle: the answer to this
         cycle's poll if it comes within ``poll_wait_s``, else the last state the robot reported
         (busy before any report). A poll unanswered for ``timeout_s`` is re-sent; one unanswered
-        after ``retries`` tries is a LinkFailure, as any request."""
+        after ``retries`` tries is a LinkFailure, as any request. While the gripper's command is
+        unacknowledged, the command is kept alive instead of polling."""
         now = time.monotonic()
-        command = self._command.get(name)
-        if command is not None:  # not acknowledged: the command again, not a poll
-            if now - command[2] > self.timeout_s * self.retries:
-                self._forget_command(name)
-                raise LinkFailure(f"side channel at {self.addr[0]}:{self.addr[1]}: no reply to set_gripper "
-                                  f"after {self.retries} tries")
-            if now - command[3] > self.timeout_s:
-                self.resent += 1
-                self._command[name] = (command[0], command[1], command[2], now)
-                self._send(command[1])
-            if not self._await(self._command, name, now + self.poll_wait_s):
-                self.commands_late += 1
+        if name in self._commands.by_key:
+            self._ask(self._commands, name, now)
             return True  # acknowledged or not, moving: its first poll goes out next cycle
-        poll = self._poll.get(name)
-        if poll is not None and now - poll[2] > self.timeout_s * self.retries:
-            self._forget_poll(name)
-            raise LinkFailure(f"side channel at {self.addr[0]}:{self.addr[1]}: no reply to gripper_busy "
-                              f"after {self.retries} tries")
-        if poll is None:
-            rid, payload = self._request("gripper_busy", name=name)
-            self._poll[name] = (rid, payload, now, now)
-            self._poll_names[rid] = name
-            self._send(payload)
-        elif now - poll[3] > self.timeout_s:  # its reply was lost: the same request again
-            self.resent += 1
-            self._poll[name] = (poll[0], poll[1], poll[2], now)
-            self._send(poll[1])
-        if not self._await(self._poll, name, now + self.poll_wait_s):
-            self.polls_late += 1
+        self._ask(self._polls, name, now)
         return self._busy.get(name, True)
-
-    def _await(self, pending: dict[str, tuple[int, bytes, float, float]], name: str, end: float) -> bool:
-        """Take replies until ``name``'s request in ``pending`` (commands, polls or looks) is answered
-        (True), or until the monotonic time ``end`` (False)."""
-        while name in pending:
-            data = self._receive(end)
-            if data is None:
-                return False
-            self._decode(data)
-        return True
 
     def _send(self, payload: bytes) -> None:
         """One datagram to the robot; a network that refuses it (unreachable, down) is a LinkFailure,
@@ -263,47 +275,16 @@ class SideChannelClient:
         except (TimeoutError, ConnectionRefusedError):
             return None
 
-    def _forget_poll(self, name: str) -> None:
-        poll = self._poll.pop(name, None)
-        if poll is not None:
-            self._poll_names.pop(poll[0], None)
-
-    def _forget_command(self, name: str) -> None:
-        command = self._command.pop(name, None)
-        if command is not None:
-            self._command_names.pop(command[0], None)
-
     def named_pose(self, name: str) -> dict[str, float] | None | PosePending:
         """The pose ``name`` without stalling the loop: its reply if it comes within
         ``poll_wait_s``, else :data:`~forceskills.hal.POSE_PENDING`. Asked again (next cycle), it
         takes a reply that came meanwhile or waits once more; the look is re-sent after
         ``timeout_s``, and ``retries`` tries without a reply are a LinkFailure. An answer is the
         next ask's for that name, even if the state that asked was left before it came."""
-        now = time.monotonic()
-        look = self._look.get(name)
-        if look is None and name in self._poses:  # answered meanwhile (taken while awaiting another reply)
-            return self._pose(name)
-        if look is None:
-            rid, payload = self._request("named_pose", name=name)
-            self._look[name] = (rid, payload, now, now)
-            self._look_names[rid] = name
-            self._send(payload)
-        elif now - look[2] > self.timeout_s * self.retries:
-            self._look.pop(name, None)
-            self._look_names.pop(look[0], None)
-            raise LinkFailure(f"side channel at {self.addr[0]}:{self.addr[1]}: no reply to named_pose "
-                              f"after {self.retries} tries")
-        elif now - look[3] > self.timeout_s:  # its reply was lost: the same request again
-            self.resent += 1
-            self._look[name] = (look[0], look[1], look[2], now)
-            self._send(look[1])
-        if not self._await(self._look, name, now + self.poll_wait_s):
-            self.looks_late += 1
+        if name not in self._looks.by_key and name in self._poses:  # answered while awaiting another reply
+            return self._poses.pop(name)
+        if not self._ask(self._looks, name, time.monotonic()):
             return POSE_PENDING
-        return self._pose(name)
-
-    def _pose(self, name: str) -> dict[str, float] | None:
-        """The answer to the latest look for ``name``, taken (the next look asks the robot again)."""
         return self._poses.pop(name, None)
 
     def close(self) -> None:
