@@ -302,6 +302,58 @@ def test_a_late_look_is_pending_and_then_taken_on_a_later_ask() -> None:
     assert len(seen) == 1  # asked once, its answer taken by a later ask
 
 
+def test_a_cancelled_look_is_dropped_and_the_next_ask_is_a_new_look() -> None:
+    """A state left before its look was answered cancels it: the same name asked later (another state)
+    gets a new look, not the old one's late answer, which may show the part where it was before. Each
+    answer here is the pose as the camera saw it when asked (request n: rel.z = -n mm); the first comes
+    after 50 ms, while the second look waits for its own answer (100 ms), and is dropped."""
+    asked = {"n": 0}
+
+    def respond(req: dict) -> list[tuple[float, bytes]]:
+        asked["n"] += 1
+        n = asked["n"]
+        return [(0.05 * n, _reply(id=req["id"], ok=True, pose={"rel.z": -0.001 * n}))]
+
+    from forceskills.hal import POSE_PENDING
+
+    with _udp_server(respond) as (port, seen):
+        c = SideChannelClient("127.0.0.1", port, timeout_s=1.0, retries=3, poll_wait_s=0.005)
+        try:
+            assert c.named_pose("hole") is POSE_PENDING
+            c.cancel_looks()
+            got, _pending = _look_until_answered(c, "hole")
+        finally:
+            c.close()
+    assert got == {"rel.z": -0.002}  # the second look's answer, not the first's (-0.001)
+    assert len(seen) == 2 and seen[0]["id"] != seen[1]["id"]
+
+
+def test_an_answer_that_came_before_the_cancel_is_not_kept_for_the_next_ask() -> None:
+    """The answer arrived (taken off the socket while the client waited for another reply) but no state
+    took it before the program left the state: the next ask of the name is a new look."""
+    asked = {"n": 0}
+
+    def respond(req: dict) -> list[tuple[float, bytes]]:
+        if req["op"] != "named_pose":
+            return [(0.0, _reply(id=req["id"], ok=True, busy=False))]
+        asked["n"] += 1
+        return [(0.0, _reply(id=req["id"], ok=True, pose={"rel.z": -0.001 * asked["n"]}))]
+
+    with _udp_server(respond) as (port, seen):
+        c = SideChannelClient("127.0.0.1", port, timeout_s=1.0, retries=3, poll_wait_s=0.2)
+        try:
+            # two looks in one cycle: the second's wait takes the first's answer off the socket too
+            c.poll_wait_s = 0.0
+            c.named_pose("hole")
+            c.poll_wait_s = 0.2
+            assert c.named_pose("peg") == {"rel.z": -0.002}
+            c.cancel_looks()
+            assert c.named_pose("hole") == {"rel.z": -0.003}
+        finally:
+            c.close()
+    assert [r["name"] for r in seen] == ["hole", "peg", "hole"]
+
+
 def test_an_unknown_pose_is_none() -> None:
     with _look_server(None) as (port, _seen):
         c = SideChannelClient("127.0.0.1", port, timeout_s=1.0, retries=3, poll_wait_s=0.5)

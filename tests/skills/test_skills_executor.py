@@ -354,11 +354,18 @@ class SlowLook:
         self.inner, self.wait = inner, wait
         self.asks: dict[str, int] = {}
 
+        self.cancels = 0
+
     def named_pose(self, name: str) -> object:
         from forceskills.hal import POSE_PENDING
 
         n = self.asks[name] = self.asks.get(name, 0) + 1
         return POSE_PENDING if n <= self.wait else self.inner.named_pose(name)  # type: ignore[attr-defined]
+
+    def cancel_looks(self) -> None:
+        """The looks asked so far are forgotten: the next ask is a new look, ``wait`` asks long again."""
+        self.cancels += 1
+        self.asks.clear()
 
 
 def _slow_cell(rig: Rig, wait: int, poses: dict) -> tuple[ReactiveForceController, np.ndarray, object, SlowLook]:
@@ -398,6 +405,36 @@ def test_a_look_that_never_answers_ends_by_the_states_own_guard(rig: Rig) -> Non
     assert 45 <= res.pose_wait_cycles <= 51  # 0.2 s of 4 ms cycles
     c.evaluate_tasks(cell.plant.q, cell.plant.v)
     assert np.abs(c.x - x0).max() < 1e-9
+
+
+def test_a_state_left_while_looking_cancels_its_look_so_the_next_ask_is_a_new_look(rig: Rig) -> None:
+    """State 'a' times out while the cell is still looking; 'b' asks for the same pose. The look of 'a'
+    is cancelled when 'a' is left, so 'b' waits for a look of its own (its answer shows the part as it is
+    now, not where it was when 'a' asked). Before, 'b' took the first look's late answer."""
+    wait = 60  # cycles: longer than the 0.2 s of 'a'
+    c, x0, cell, look = _slow_cell(rig, wait, lambda x0: {"measured": {"z": x0[2] - 0.002}})
+    prog = Program("look", (State("a", MoveTo("measured"), (Timeout(0.2, "b"),)),
+                            State("b", MoveTo("measured"), (Timeout(2.0, "failed"),)),
+                            Success("done"), Failure("failed")), (Pose("measured", from_cell=True),))
+    states: list[str] = []
+    res = run(prog, cell.cell, 3.0, on_cycle=lambda info: states.append(info.state))
+    assert res.success, res.trace
+    assert [e["state"] for e in res.trace] == ["a", "b", "done"]
+    assert look.cancels == 1 and look.asks == {"measured": wait + 1}  # 'b' asked a new look
+    in_a = states.count("a")
+    # 'a' held throughout (its cycles, and the one that timed out, on which the hook already sees 'b'),
+    # then 'b' for the whole of its own look
+    assert res.pose_wait_cycles == (in_a + 1) + wait
+    c.evaluate_tasks(cell.plant.q, cell.plant.v)
+    assert c.x[2] == pytest.approx(x0[2] - 0.002, abs=2e-4)
+
+
+def test_a_state_whose_looks_were_answered_cancels_nothing(rig: Rig) -> None:
+    c, x0, cell, look = _slow_cell(rig, 3, lambda x0: {"measured": {"z": x0[2] - 0.001}})
+    prog = Program("look", (State("a", MoveTo("measured"), (Timeout(2.0, "failed"),)), Success("done"),
+                            Failure("failed")), (Pose("measured", from_cell=True),))
+    res = run(prog, cell.cell, 3.0)
+    assert res.success and res.pose_wait_cycles == 3 and look.cancels == 0
 
 
 def test_a_look_that_answers_none_later_takes_the_fallback_or_fails(rig: Rig) -> None:

@@ -134,5 +134,8 @@ class PoseSource(Protocol):
     def named_pose(self, name: str) -> dict[str, float] | None | PosePending:
         """Axis name (``"task.comp"``) -> value in SI units, or None for a name this source does not
         know. A source that cannot answer within a control cycle returns :data:`POSE_PENDING` and is
-        asked again, with the same name, every cycle until it answers (it must not block the loop)."""
+        asked again, with the same name, every cycle until it answers (it must not block the loop).
+        Such a source should also have ``cancel_looks() -> None``: the program left the state that
+        asked before the answer came, and a later ask of the same name must be a new look (an answer
+        to the old one is stale: the part may have moved since)."""
         ...

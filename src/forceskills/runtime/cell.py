@@ -289,5 +289,12 @@ class Cell:
     def named_pose(self, name: str) -> dict[str, float] | None | PosePending:
         return None if self.poses is None else self.poses.named_pose(name)
 
+    def cancel_looks(self) -> None:
+        """Forget the looks asked and not answered yet (the state that asked was left): a later ask
+        of the same name is a new look. A no-op for poses that answer at once."""
+        cancel = getattr(self.poses, "cancel_looks", None)
+        if callable(cancel):
+            cancel()
+
     def close(self) -> None:
         self.robot.close()

@@ -347,6 +347,9 @@ class _SidePorts:
             self._lost(exc)
             return POSE_PENDING  # the fault ends the program at the next read; nothing moves meanwhile
 
+    def cancel_looks(self) -> None:
+        self.client.cancel_looks()
+
 
 def _ports(text: str) -> tuple[int, int]:
     try:

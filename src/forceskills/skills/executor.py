@@ -371,6 +371,9 @@ class Executor:
         #: the parts of the state whose pose the cell has not answered yet, and the cycles spent waiting
         self._pending: list[SkillPlan] = []
         self.pose_wait_cycles = 0
+        #: the cell's "forget the looks asked so far" (None: its poses answer at once)
+        cancel = getattr(cell, "cancel_looks", None)
+        self._cancel_looks: Callable[[], None] | None = cancel if callable(cancel) else None
 
     def _failure_target(self) -> int | None:
         for s in self.bound.states:
@@ -381,12 +384,17 @@ class Executor:
     def enter(self, k: int, reason: str, t: float) -> None:
         """Make state ``k`` active at time ``t``: set every axis's command, run entry actions. A
         part whose pose the cell has not answered yet (``POSE_PENDING``) holds its axes, and is
-        asked again every cycle (:meth:`_resolve_pending`); the state cannot complete meanwhile."""
+        asked again every cycle (:meth:`_resolve_pending`); the state cannot complete meanwhile.
+        Leaving a state whose looks are unanswered cancels them (``cell.cancel_looks``), so that a
+        later state asking for the same pose gets a new look, not the old one's late answer."""
         s = self.bound.states[k]
         self.state = s
         self.t_entry = t
         self.trace.append({"t": float(t), "state": s.name, "reason": reason})
-        self._pending.clear()
+        if self._pending:  # a state left before its looks were answered: their late answers are stale
+            if self._cancel_looks is not None:
+                self._cancel_looks()
+            self._pending.clear()
         cmds = s.commands
         if not s.terminal:
             dyn: dict[int, AxisCommand] = {}

@@ -279,13 +279,20 @@ class SideChannelClient:
         """The pose ``name`` without stalling the loop: its reply if it comes within
         ``poll_wait_s``, else :data:`~forceskills.hal.POSE_PENDING`. Asked again (next cycle), it
         takes a reply that came meanwhile or waits once more; the look is re-sent after
-        ``timeout_s``, and ``retries`` tries without a reply are a LinkFailure. An answer is the
-        next ask's for that name, even if the state that asked was left before it came."""
+        ``timeout_s``, and ``retries`` tries without a reply are a LinkFailure. A state left before
+        its answer came cancels the look (:meth:`cancel_looks`); its late answer is then dropped."""
         if name not in self._looks.by_key and name in self._poses:  # answered while awaiting another reply
             return self._poses.pop(name)
         if not self._ask(self._looks, name, time.monotonic()):
             return POSE_PENDING
         return self._poses.pop(name, None)
+
+    def cancel_looks(self) -> None:
+        """Forget every look not answered yet and every answer not taken yet (the state that asked was
+        left): a late answer to one is dropped, and the next ask of its name sends a new look."""
+        for key in list(self._looks.by_key):
+            self._looks.forget(key)
+        self._poses.clear()
 
     def close(self) -> None:
         self.sock.close()
