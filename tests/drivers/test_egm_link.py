@@ -8,6 +8,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import socket
 import subprocess
 import sys
 import time
@@ -300,6 +301,32 @@ def test_side_channel_grippers_and_poses() -> None:
             side.close()
     assert busy[0] and not busy[-1]
     assert plant.grippers.closed["left"] and plant.grippers.commands == [("left", True)]
+
+
+def test_the_fake_applies_gripper_commands_in_the_clients_order() -> None:
+    """A copy of an old 'close' that the network delivers after the 'open' that replaced it is
+    acknowledged and not applied: the gripper stays open, as the program believes."""
+    plant = KinematicYuMi(Q0, gripper_ticks=2)
+    with _link({"mode": "transparent", "side_port": 0}, plant=plant) as (drv, fake):
+        side = SideChannelClient("127.0.0.1", fake.side_port, poll_wait_s=0.2)
+        late = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            side.set_gripper("left", True)
+            old_id = side._id
+            side.set_gripper("left", False)
+            late.bind(("127.0.0.1", 0))
+            late.settimeout(2.0)
+            late.sendto(json.dumps({"id": old_id, "op": "set_gripper", "name": "left", "closed": True,
+                                    "session": side.session}).encode(), ("127.0.0.1", fake.side_port))
+            reply = json.loads(late.recvfrom(8192)[0])
+        finally:
+            late.close()
+            side.close()
+        stats = fake.stats()
+    assert reply == {"ok": True, "stale": True, "id": old_id}
+    assert plant.grippers.closed["left"] is False
+    assert plant.grippers.commands == [("left", True), ("left", False)]
+    assert stats["gripper_commands_stale"] == 1
 
 
 def test_no_robot_is_a_one_line_link_failure() -> None:

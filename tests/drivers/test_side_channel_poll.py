@@ -13,7 +13,7 @@ from typing import Callable, Iterator
 
 import pytest
 
-from forceskills.drivers.abb_egm.side_channel import SideChannelClient, SideChannelError
+from forceskills.drivers.abb_egm.side_channel import CommandOrder, SideChannelClient, SideChannelError, handle
 from forceskills.hal import LinkFailure
 
 #: what a test server does with one request: [] drops it, else (delay s, reply bytes) per datagram to send
@@ -451,3 +451,57 @@ def test_a_datagram_the_network_refuses_is_a_link_failure_not_an_os_error(ask: s
                 c.named_pose("appr_ins")
     finally:
         c.close()
+
+
+# ------------------------------------------------------------ the order of gripper commands (server side)
+class _Grippers:
+    def __init__(self) -> None:
+        self.closed = {"left": False, "right": False}
+        self.applied: list[tuple[str, bool]] = []
+
+    def set_gripper(self, name: str, closed: bool) -> None:
+        if name not in self.closed:
+            raise KeyError(f"no gripper '{name}'")
+        self.closed[name] = closed
+        self.applied.append((name, closed))
+
+    def gripper_busy(self, name: str) -> bool:
+        return False
+
+
+def _cmd(rid: object, name: str, closed: bool, session: object = 7) -> bytes:
+    return json.dumps({"id": rid, "op": "set_gripper", "name": name, "closed": closed, "session": session}).encode()
+
+
+def test_a_stale_command_delivered_after_a_newer_one_is_acknowledged_and_not_applied() -> None:
+    """'close' (id 5) re-sent, then 'open' (id 9): the network delivers the open first, then the close's
+    copy. Applied as it came, the gripper would end closed while the program reads it open."""
+    g, order = _Grippers(), CommandOrder()
+    replies = [json.loads(handle(_cmd(i, "left", c), g, None, order=order)) for i, c in ((9, False), (5, True))]
+    assert replies == [{"ok": True, "id": 9}, {"ok": True, "stale": True, "id": 5}]
+    assert g.closed["left"] is False and g.applied == [("left", False)] and order.stale == 1
+    # the same command again (a re-send whose first copy arrived) is not applied twice
+    handle(_cmd(9, "left", False), g, None, order=order)
+    assert g.applied == [("left", False)] and order.stale == 2
+    # the order is per gripper, and per session: a new client (ids from 1 again) is applied
+    handle(_cmd(3, "right", True), g, None, order=order)
+    handle(_cmd(1, "left", True, session=8), g, None, order=order)
+    assert g.applied == [("left", False), ("right", True), ("left", True)]
+    # without a session (or with one that is not an integer), or without an order: applied as it comes
+    for req in (_cmd(2, "left", False, session=None), _cmd(1, "left", True, session=True)):
+        handle(req, g, None, order=order)
+    handle(_cmd(1, "left", False, session=8), g, None)
+    assert g.applied[-3:] == [("left", False), ("left", True), ("left", False)]
+
+
+def test_the_client_sends_its_session_with_each_command_and_keeps_it() -> None:
+    with _gripper_server() as (port, seen):
+        c = _fast_client(port)
+        try:
+            c.set_gripper("left", True)
+            c.set_gripper("left", False)
+        finally:
+            c.close()
+    sets = [r for r in seen if r["op"] == "set_gripper"]
+    assert [r["session"] for r in sets] == [c.session, c.session] and sets[0]["id"] < sets[1]["id"]
+    assert SideChannelClient("127.0.0.1", port).session != c.session  # another client, another session

@@ -2,10 +2,18 @@
 
 One UDP datagram per request and one per reply, UTF-8 JSON objects::
 
-    {"id": 7, "op": "set_gripper", "name": "left", "closed": true}  -> {"id": 7, "ok": true}
+    {"id": 7, "op": "set_gripper", "name": "left", "closed": true, "session": 81}
+                                                                     -> {"id": 7, "ok": true}
     {"id": 8, "op": "gripper_busy", "name": "left"}                  -> {"id": 8, "ok": true, "busy": false}
     {"id": 9, "op": "named_pose", "name": "hole"}                    -> {"id": 9, "ok": true, "pose": {...} | null}
     anything else or a failing request                               -> {"id": n, "ok": false, "error": "..."}
+
+Gripper commands are applied in the order the client gave them, whatever order the network delivers
+them in: each carries the client's ``session`` (random, per client) and its ``id`` (increasing), and
+the server acknowledges a command older than the last it applied to that gripper in that session
+without applying it (``"stale": true``). Otherwise a re-sent "close" still in flight when the program
+has since sent "open" would close the gripper again after the open, while the program reads the
+gripper as open. A real robot's server must do the same (docs/egm.md).
 
 Every request is idempotent, so the client re-sends on a lost reply; a
 reply whose id is not the request's is dropped (a late answer to a gripper poll or
@@ -28,6 +36,7 @@ from __future__ import annotations
 
 import json
 import math
+import secrets
 import socket
 import time
 
@@ -36,9 +45,32 @@ from forceskills.hal import POSE_PENDING, LinkFailure, PosePending
 MAX_BYTES = 8192
 
 
-def handle(request: bytes, grippers, poses, ops=None) -> bytes:
+class CommandOrder:
+    """The server's memory of the last gripper command applied, per gripper: (session, id)."""
+
+    def __init__(self) -> None:
+        self.last: dict[str, tuple[int, int]] = {}
+        #: commands acknowledged and not applied (older than one applied, or a duplicate of it)
+        self.stale = 0
+
+    def admit(self, name: str, req: dict) -> bool:
+        """Whether the command ``req`` for gripper ``name`` is to be applied (then it is the last). One
+        without an integer session and id (an older client) is always applied."""
+        session, rid = req.get("session"), req.get("id")
+        if type(session) is not int or type(rid) is not int:  # noqa: E721 - JSON's true is an int
+            return True
+        last = self.last.get(name)
+        if last is not None and last[0] == session and rid <= last[1]:
+            self.stale += 1
+            return False
+        self.last[name] = (session, rid)
+        return True
+
+
+def handle(request: bytes, grippers, poses, ops=None, order: CommandOrder | None = None) -> bytes:
     """The server side: one reply for one request datagram (never raises). ``ops``: further operations
-    of the plant, name -> callable(request dict) -> reply dict."""
+    of the plant, name -> callable(request dict) -> reply dict; ``order``: the server's
+    :class:`CommandOrder` (None: every command is applied as it comes)."""
     rid = None
     try:
         req = json.loads(request.decode("utf-8"))
@@ -49,8 +81,12 @@ def handle(request: bytes, grippers, poses, ops=None) -> bytes:
         if op == "set_gripper":
             if grippers is None:
                 raise ValueError("this robot has no grippers")
-            grippers.set_gripper(str(req["name"]), bool(req["closed"]))
+            name, closed = str(req["name"]), bool(req["closed"])
             out: dict = {"ok": True}
+            if order is None or order.admit(name, req):
+                grippers.set_gripper(name, closed)
+            else:
+                out["stale"] = True
         elif op == "gripper_busy":
             if grippers is None:
                 raise ValueError("this robot has no grippers")
@@ -130,6 +166,8 @@ class SideChannelClient:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1" if host.startswith("127.") else "0.0.0.0", 0))
         self._id = 0
+        #: this client's gripper commands, told apart from another client's (CommandOrder)
+        self.session = secrets.randbits(48)
         self.resent = 0
         #: per gripper: the last state the robot reported; per pose name: answers not yet taken
         self._busy: dict[str, bool] = {}
@@ -240,7 +278,7 @@ class SideChannelClient:
         self._polls.forget(name)
         self._commands.forget(name)
         self._busy[name] = True  # moving until the robot reports otherwise
-        self._ask(self._commands, name, time.monotonic(), closed=bool(closed))
+        self._ask(self._commands, name, time.monotonic(), closed=bool(closed), session=self.session)
 
     def gripper_busy(self, name: str) -> bool:
         """Whether gripper ``name`` is still moving, for this control cycle: the answer to this

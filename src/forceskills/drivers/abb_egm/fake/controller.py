@@ -45,7 +45,7 @@ from forceskills.drivers.abb_egm import torque_stream as tq
 from forceskills.drivers.abb_egm.codec import ARMS, BadDatagram, SensorReference, decode_sensor, encode_robot
 from forceskills.drivers.abb_egm.config import DEFAULT_PORTS, ROBOT_PERIOD
 from forceskills.drivers.abb_egm.fake.faults import FaultPlan
-from forceskills.drivers.abb_egm.side_channel import MAX_BYTES, handle
+from forceskills.drivers.abb_egm.side_channel import MAX_BYTES, CommandOrder, handle
 from forceskills.errors import ConfigError
 
 #: a fixed epoch for the feedback clock (µs since 1970), so lockstep runs repeat exactly
@@ -191,6 +191,8 @@ class FakeYuMi:
         self.tick = 0
         self.lockstep_timeouts = 0
         self.side_requests = 0
+        #: gripper commands applied in the client's order, a stale copy acknowledged and not applied
+        self.side_order = CommandOrder()
         #: looks answered later (FaultPlan.look_delay_ticks): (due tick, reply, address)
         self._looks_due: list[tuple[int, bytes, object]] = []
         self.looks_delayed = 0
@@ -422,7 +424,7 @@ class FakeYuMi:
                 return
             self.side_requests += 1
             reply = handle(data, getattr(self.plant, "grippers", None), getattr(self.plant, "poses", None),
-                           getattr(self.plant, "side_ops", None))
+                           getattr(self.plant, "side_ops", None), self.side_order)
             if self.faults.look_delay_ticks and _op(data) == "named_pose":
                 self._looks_due.append((self.tick + self.faults.look_delay_ticks, reply, addr))
                 self.looks_delayed += 1
@@ -555,7 +557,7 @@ class FakeYuMi:
     def stats(self) -> dict:
         out: dict = {"ticks": self.tick, "lockstep_timeouts": self.lockstep_timeouts, "late_ticks": self.late_ticks,
                      "side_requests": self.side_requests, "looks_delayed": self.looks_delayed,
-                     "torque_sent": self.torque_sent}
+                     "gripper_commands_stale": self.side_order.stale, "torque_sent": self.torque_sent}
         for a in self.arms:
             out[a.name] = {"sent": a.sent, "replies": a.replies, "replies_bad": a.replies_bad,
                            "replies_dropped": a.replies_dropped, "nonfinite_received": a.nonfinite_received,
