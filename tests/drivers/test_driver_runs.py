@@ -15,6 +15,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -144,7 +145,51 @@ def test_no_yumi_at_the_address_is_one_line_and_exit_2(capsys) -> None:
                  "--set", f"egm_torque_port={t}", "--set", "egm_side_port=9", "--set", "egm_connect_timeout_s=0.5"])
     err = capsys.readouterr().err.strip()
     print(f"\nno YuMi: exit {code} after {time.monotonic() - t0:.2f} s: {err}")
+    # the first link the run needs, before anything moves: the side channel (the program's grippers)
+    assert code == 2 and "\n" not in err
+    assert err == "forceskills: error: side channel at 127.0.0.2:9: no reply to gripper_refusal after 5 tries"
+
+
+def test_no_yumi_but_a_side_channel_is_one_line_and_exit_2(capsys) -> None:
+    """The side channel answers (the grippers are known), the EGM ports stay silent."""
+    import socket
+
+    from forceskills.drivers.abb_egm.fake.plant import TrivialGrippers
+    from forceskills.drivers.abb_egm.side_channel import handle
+
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(3)]
+    for s in socks:
+        s.bind(("127.0.0.1", 0))
+    a, b, t = (s.getsockname()[1] for s in socks)
+    for s in socks:
+        s.close()
+    server = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    server.bind(("127.0.0.1", 0))
+    server.settimeout(0.05)
+    stop = threading.Event()
+    grippers = TrivialGrippers(("left", "right", "leader", "follower"))
+
+    def serve() -> None:
+        while not stop.is_set():
+            try:
+                data, addr = server.recvfrom(8192)
+            except (TimeoutError, OSError):
+                continue
+            server.sendto(handle(data, grippers, None), addr)
+
+    th = threading.Thread(target=serve, daemon=True)
+    th.start()
+    try:
+        code = main(["run", "pipette", "--set", "robot=egm", "--set", f"egm_ports={a},{b}",
+                     "--set", f"egm_torque_port={t}", "--set", f"egm_side_port={server.getsockname()[1]}",
+                     "--set", "egm_connect_timeout_s=0.5"])
+    finally:
+        stop.set()
+        th.join(timeout=2.0)
+        server.close()
+    err = capsys.readouterr().err.strip()
     assert code == 2 and err.startswith("forceskills: error: no EGM datagram") and "\n" not in err
+    assert grippers.commands == []  # asked about, never commanded
 
 
 def test_driver_keys_are_refused_for_a_simulated_robot(capsys) -> None:
@@ -357,25 +402,6 @@ def _bad_gripper_program(tmp_path: Path) -> Path:
     return program
 
 
-def test_a_refused_gripper_command_through_egm_is_a_named_failure(tmp_path) -> None:
-    """The fake refuses a gripper it does not have. Only the robot knows its grippers here, so the
-    program starts; the command waits for its answer at most 2 ms (side_channel.py), and the refusal
-    comes back within that wait or on a later cycle's poll: either way the program ends in 'failed'
-    with the fault ``side_channel``, exit 1, no traceback, nothing non-finite sent."""
-    program = _bad_gripper_program(tmp_path)
-    rep = tmp_path / "r.json"
-    out = subprocess.run([*CLI, "run", "peg-in-hole", "--set", "robot=egm-fake", "--set", "egm_clock=lockstep",
-                          "--set", f"program={program}", "--report", str(rep)],
-                         capture_output=True, text=True, timeout=300)
-    assert out.returncode == 1, out.stderr
-    assert "Traceback" not in out.stderr
-    r = json.loads(rep.read_text())
-    assert r["trace"][-1]["state"] == "failed", r["trace"]
-    m = r["metrics"]
-    assert m["fault"] == "side_channel" and m["fake_nonfinite_received"] == 0
-    assert "set_gripper: unknown gripper 'middle'" in out.stdout
-
-
 def test_a_slow_look_through_egm_holds_the_state_and_the_insertion_goes_on(tmp_path) -> None:
     """The fake answers the look (``named_pose appr_ins``) 30 ticks (121 ms) after it came, over twice
     EGM's 50 ms timeout. The state that needs the pose holds, the link runs on, and the insertion
@@ -420,16 +446,19 @@ def test_a_look_never_answered_through_egm_ends_the_program_failed_with_the_arms
     assert m["final_joint_speed_rad_s"] < 1e-3
 
 
-@pytest.mark.parametrize("robot", ["sim", "franky-sim"])
+@pytest.mark.parametrize("robot", ["sim", "franky-sim", "egm-fake"])
 def test_a_gripper_the_cell_does_not_have_is_refused_before_motion(tmp_path, robot: str) -> None:
-    """A cell that knows its grippers (the simulated pipette cell's, the Franka Hand's) refuses a program
-    naming another in one line, exit 2, before the first cycle. Before, the simulation ran to the state
-    that opens the gripper and raised there, in its loop (5.7 s of motion through franky-sim)."""
+    """A cell that knows its grippers (the simulated pipette cell's, the Franka Hand's, the YuMi's
+    through the side channel's ``gripper_refusal``) refuses a program naming another in one line, exit
+    2, before the first cycle. Before, the simulation ran to the state that opens the gripper and raised
+    there, in its loop (5.7 s of motion through franky-sim); through EGM the program ran to that state
+    and ended there in 'failed' (fault ``side_channel``)."""
     if robot == "franky-sim":
         pytest.importorskip("pylibfranka")
         pytest.importorskip("franky_sim")
     rep = tmp_path / "r.json"
-    args = ["--set", "robot=franky-sim"] if robot == "franky-sim" else []
+    args = {"sim": [], "franky-sim": ["--set", "robot=franky-sim"],
+            "egm-fake": ["--set", "robot=egm-fake", "--set", "egm_clock=lockstep"]}[robot]
     out = subprocess.run([*CLI, "run", "peg-in-hole", *args, "--set", f"program={_bad_gripper_program(tmp_path)}",
                           "--report", str(rep)], capture_output=True, text=True, timeout=300)
     assert out.returncode == 2, out.stdout + out.stderr

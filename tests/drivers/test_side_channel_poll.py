@@ -505,3 +505,92 @@ def test_the_client_sends_its_session_with_each_command_and_keeps_it() -> None:
     sets = [r for r in seen if r["op"] == "set_gripper"]
     assert [r["session"] for r in sets] == [c.session, c.session] and sets[0]["id"] < sets[1]["id"]
     assert SideChannelClient("127.0.0.1", port).session != c.session  # another client, another session
+
+
+# ------------------------------------------------------------ grippers checked before motion
+def _refusal_server(grippers: object) -> contextlib.AbstractContextManager[tuple[int, list[dict]]]:
+    """The real server side (``handle``) over a plant's grippers (None: a robot without any)."""
+    return _udp_server(lambda req: [(0.0, handle(json.dumps(req).encode(), grippers, None))])
+
+
+def test_the_robot_says_which_grippers_it_has_before_motion() -> None:
+    from forceskills.drivers.abb_egm.fake.plant import TrivialGrippers
+
+    g = TrivialGrippers(("left", "right"))
+    with _refusal_server(g) as (port, seen):
+        c = _client(port)
+        try:
+            assert c.gripper_refusal("left") is None
+            assert c.gripper_refusal("middle") == "no gripper 'middle'; grippers: left, right"
+        finally:
+            c.close()
+    assert [r["op"] for r in seen] == ["gripper_refusal"] * 2 and g.commands == []  # asked, never commanded
+    with _refusal_server(None) as (port, _seen):
+        c = _client(port)
+        try:
+            assert c.gripper_refusal("left") == "gripper 'left': this robot has no gripper"
+        finally:
+            c.close()
+
+
+def test_a_server_that_cannot_say_leaves_the_grippers_to_the_robot_in_the_loop() -> None:
+    """An older server (no ``gripper_refusal``), or grippers that do not know their names: no refusal
+    before motion; the robot refuses a command it cannot take, in the loop (``side_channel``)."""
+    with _udp_server(lambda req: [(0.0, _reply(id=req["id"], ok=False, error=f"unknown op {req['op']!r}"))]) \
+            as (port, _seen):
+        c = _client(port)
+        try:
+            assert c.gripper_refusal("middle") is None
+        finally:
+            c.close()
+    with _refusal_server(_Grippers()) as (port, _seen):  # no gripper_refusal of its own
+        c = _client(port)
+        try:
+            assert c.gripper_refusal("middle") is None
+        finally:
+            c.close()
+
+
+def test_a_side_channel_that_does_not_answer_the_check_is_a_link_failure() -> None:
+    with _udp_server(lambda req: []) as (port, seen):
+        c = _fast_client(port)
+        try:
+            with pytest.raises(LinkFailure, match="no reply to gripper_refusal after 3 tries"):
+                c.gripper_refusal("left")
+        finally:
+            c.close()
+    assert len(seen) == 3
+
+
+class _Robot:
+    def __init__(self) -> None:
+        self.faults: list[tuple[str, str]] = []
+
+    def report_fault(self, fault: str, detail: str) -> None:
+        self.faults.append((fault, detail))
+
+
+def test_a_refusal_in_the_loop_latches_side_channel_and_silence_latches_communication() -> None:
+    """The cell's ports over the side channel never raise in the loop: a refused command latches the
+    driver's fault ``side_channel``, a side channel gone silent ``communication``; the gripper reads
+    busy meanwhile (nothing moves on to the next state)."""
+    from forceskills.scenarios.driver_cells import _SidePorts
+
+    with _gripper_server(refuse=True) as (port, _seen):
+        robot = _Robot()
+        ports = _SidePorts(SideChannelClient("127.0.0.1", port, timeout_s=0.05, retries=3, poll_wait_s=0.5), robot)
+        try:
+            ports.set_gripper("middle", True)
+        finally:
+            ports.client.close()
+    assert robot.faults == [("side_channel", "side channel: side channel set_gripper: no gripper 'middle'")]
+    with _udp_server(lambda req: []) as (port, _seen):
+        robot = _Robot()
+        ports = _SidePorts(_fast_client(port), robot)
+        try:
+            ports.set_gripper("left", True)
+            busy = [ports.gripper_busy("left") for _ in range(200) if not robot.faults]
+        finally:
+            ports.client.close()
+    assert all(busy) and robot.faults[0][0] == "communication"
+    assert "no reply to set_gripper after 3 tries" in robot.faults[0][1]

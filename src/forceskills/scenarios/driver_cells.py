@@ -333,6 +333,11 @@ class _SidePorts:
         except LinkFailure as exc:
             self._lost(exc)
 
+    def gripper_refusal(self, name: str) -> str | None:
+        """Asked before motion: the robot's own answer (through the side channel); a side channel that
+        does not answer raises LinkFailure (the run is refused, nothing has moved)."""
+        return self.client.gripper_refusal(name)
+
     def gripper_busy(self, name: str) -> bool:
         try:
             return bool(self.client.gripper_busy(name))
@@ -465,9 +470,11 @@ def _run_egm(name: str, p: dict[str, Any], options: RunOptions, cell_keys: dict[
             max_time = float(p.get("max_time_s") or MAX_TIME[name])
             # the loop's real-time discipline: the collector held off, a core and a priority if asked
             realtime = _loop_options(p)
-            executor = Executor(bind(program, controller), cell, rec.hook(options, max_time, cfg.period),
-                                realtime=realtime)
-            # (the executor refused a program this cell cannot run before anything moved)
+            try:  # the executor refuses a program this cell cannot run before anything moves
+                executor = Executor(bind(program, controller), cell, rec.hook(options, max_time, cfg.period),
+                                    realtime=realtime)
+            except LinkFailure as exc:  # the side channel did not answer the grippers' check
+                raise DriverLinkError(str(exc)) from None
             try:
                 robot.connect()
             except LinkFailure as exc:

@@ -339,8 +339,12 @@ class Executor:
                             "sensor)")
         refusal = getattr(cell, "gripper_refusal", None)
         if callable(refusal):  # a gripper the cell does not have: refused here, not raised in the loop
+            asked: set[str] = set()  # each name once (a robot's answer may come over the network)
             for s in bound.states:
                 for g in s.grippers:
+                    if g in asked:
+                        continue
+                    asked.add(g)
                     why = refusal(g)
                     if why:
                         raise BindError(f"program '{bound.program.name}', state '{s.name}': {why}")

@@ -6,6 +6,7 @@ One UDP datagram per request and one per reply, UTF-8 JSON objects::
                                                                      -> {"id": 7, "ok": true}
     {"id": 8, "op": "gripper_busy", "name": "left"}                  -> {"id": 8, "ok": true, "busy": false}
     {"id": 9, "op": "named_pose", "name": "hole"}                    -> {"id": 9, "ok": true, "pose": {...} | null}
+    {"id": 3, "op": "gripper_refusal", "name": "middle"}             -> {"id": 3, "ok": true, "refusal": "..." | null}
     anything else or a failing request                               -> {"id": n, "ok": false, "error": "..."}
 
 Gripper commands are applied in the order the client gave them, whatever order the network delivers
@@ -91,6 +92,13 @@ def handle(request: bytes, grippers, poses, ops=None, order: CommandOrder | None
             if grippers is None:
                 raise ValueError("this robot has no grippers")
             out = {"ok": True, "busy": bool(grippers.gripper_busy(str(req["name"])))}
+        elif op == "gripper_refusal":  # asked before motion: why the robot cannot command this gripper
+            if grippers is None:
+                refusal: str | None = f"gripper '{req['name']}': this robot has no gripper"
+            else:
+                ask = getattr(grippers, "gripper_refusal", None)
+                refusal = ask(str(req["name"])) if callable(ask) else None
+            out = {"ok": True, "refusal": refusal}
         elif op == "named_pose":
             pose = None if poses is None else poses.named_pose(str(req["name"]))
             out = {"ok": True, "pose": pose}
@@ -279,6 +287,19 @@ class SideChannelClient:
         self._commands.forget(name)
         self._busy[name] = True  # moving until the robot reports otherwise
         self._ask(self._commands, name, time.monotonic(), closed=bool(closed), session=self.session)
+
+    def gripper_refusal(self, name: str) -> str | None:
+        """Why the robot cannot command gripper ``name`` (None: it can, or its server cannot say), asked
+        before motion (it waits for the reply: ``timeout_s`` per try, ``retries`` tries). A side channel
+        that does not answer raises LinkFailure: a program that needs it is not started."""
+        try:
+            rep = self._call("gripper_refusal", name=name)
+        except SideChannelError as exc:
+            if "unknown op" in str(exc):  # a server without the request: the robot answers in the loop
+                return None
+            return f"gripper '{name}': {exc}"
+        refusal = rep.get("refusal")
+        return str(refusal)[:200] if refusal else None
 
     def gripper_busy(self, name: str) -> bool:
         """Whether gripper ``name`` is still moving, for this control cycle: the answer to this

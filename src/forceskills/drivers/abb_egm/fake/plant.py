@@ -40,6 +40,10 @@ class TrivialGrippers:
             self.closed[name] = bool(closed)
             self._left[name] = self.ticks
 
+    def gripper_refusal(self, name: str) -> str | None:
+        """Why ``name`` is not one of these grippers (None when it is)."""
+        return None if name in self.closed else f"no gripper '{name}'; grippers: {', '.join(self.closed)}"
+
     def gripper_busy(self, name: str) -> bool:
         if name not in self._left:
             raise KeyError(f"no gripper '{name}'; grippers: {', '.join(self._left)}")
