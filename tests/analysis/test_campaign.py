@@ -119,6 +119,7 @@ def test_random_sampling_is_uniform_in_range_and_reproducible() -> None:
     (["--success-target", "1.5"], "--success-target"),
     (["--grid", "stiffness_N_m=1300,1400", "--plot", "map.jpgx"], "PNG"),
     (["--grid", "stiffness_N_m=1300,1400", "--plot", "/no/such/dir/map.png"], "does not exist"),
+    (["--grid", "stiffness_N_m=1300,1400", "--plot", "m" * 300 + ".png"], "File name too long"),
 ])
 def test_bad_input_exits_2_with_one_line(argv: list[str], needle: str, capsys: pytest.CaptureFixture[str],
                                          tmp_path: Path) -> None:
@@ -135,6 +136,15 @@ def test_a_report_path_that_is_a_directory_fails_before_the_run(tmp_path: Path,
     assert main(["campaign", "force-bound", "--report", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "is a directory" in err and "Traceback" not in err and list(tmp_path.iterdir()) == []
+
+
+def test_a_report_name_the_system_refuses_fails_before_the_run(tmp_path: Path,
+                                                               capsys: pytest.CaptureFixture[str]) -> None:
+    """Before, a name too long for the file system was a traceback (OSError out of ``Path.is_dir``)."""
+    assert main(["campaign", "force-bound", "--report", str(tmp_path / ("r" * 300 + ".json"))]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("forceskills: error: --report: cannot use the path") and "File name too long" in err
+    assert err.count("\n") == 1 and list(tmp_path.iterdir()) == []
 
 
 def test_unknown_key_lists_the_valid_keys(capsys: pytest.CaptureFixture[str]) -> None:

@@ -27,11 +27,10 @@ import importlib.util
 import os
 import subprocess
 import sys
-import tempfile
-from pathlib import Path
 from typing import Callable
 
 from forceskills.errors import ConfigError
+from forceskills.output_paths import check_path
 
 #: the containers imageio-ffmpeg writes with its default codec (libx264)
 VIDEO_EXTENSIONS = (".mp4", ".mkv", ".mov", ".avi")
@@ -44,12 +43,6 @@ _RENDER_PROBE = ("import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco/>')
 _WINDOW_PROBE = ("import glfw, sys\nif not glfw.init(): sys.exit('GLFW cannot start (no usable display)')\n"
                  "glfw.window_hint(glfw.VISIBLE, 0)\nw = glfw.create_window(16, 16, 'probe', None, None)\n"
                  "sys.exit(0 if w else 'GLFW cannot open a window')")
-
-
-def _shown(path: object) -> str:
-    """A path for a one-line message: quoted, control characters escaped."""
-    text = str(path)
-    return f"'{text}'" if text.isprintable() else repr(text)
 
 
 def _have(module: str) -> bool:
@@ -66,43 +59,6 @@ def plot_extensions() -> tuple[str, ...]:
     from matplotlib.backend_bases import FigureCanvasBase
 
     return tuple(sorted(f".{e}" for e in FigureCanvasBase.get_supported_filetypes()))
-
-
-def check_path(flag: str, path: str, extensions: tuple[str, ...]) -> Path:
-    """The absolute path of an output file, or ConfigError saying why it cannot be written."""
-    if not path:
-        raise ConfigError(f"{flag}: empty file name")
-    try:
-        return _check_path(flag, path, extensions)
-    except (OSError, ValueError) as exc:  # a name too long, a NUL byte, ...
-        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
-        raise ConfigError(f"{flag}: cannot use the path {_shown(path)}: {reason}") from None
-
-
-def _check_path(flag: str, path: str, extensions: tuple[str, ...]) -> Path:
-    p = Path(path)
-    if path.endswith(("/", os.sep)) or p.is_dir():
-        raise ConfigError(f"{flag}: {_shown(path)} is a directory, not a file")
-    ext = p.suffix.lower()
-    if ext not in extensions:
-        got = _shown(p.suffix) if p.suffix else "no extension"
-        raise ConfigError(f"{flag}: {got} is not a known extension for this output; use one of "
-                          f"{', '.join(extensions)}")
-    parent = p.resolve().parent
-    if not parent.is_dir():
-        raise ConfigError(f"{flag}: directory {_shown(parent)} does not exist")
-    if p.exists():
-        if not p.is_file():
-            raise ConfigError(f"{flag}: {_shown(path)} exists and is not a regular file")
-        if not os.access(p, os.W_OK):
-            raise ConfigError(f"{flag}: {_shown(path)} exists and is not writable")
-    else:
-        try:
-            with tempfile.TemporaryFile(dir=parent):
-                pass
-        except OSError as exc:
-            raise ConfigError(f"{flag}: cannot write in {_shown(parent)}: {exc.strerror or exc}") from None
-    return p.resolve()
 
 
 def _probe(code: str, what: str) -> None:

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 from forceskills.errors import ConfigError
+from forceskills.output_paths import check_writable
 
 #: the names a campaign's report may have: JSON, or JSON gzipped (written and read back as such)
 REPORT_SUFFIXES = (".json", ".json.gz")
@@ -17,15 +17,9 @@ def is_gzipped_name(path: str | Path) -> bool:
 
 
 def check_output_path(path: str | Path, option: str) -> None:
-    """``path`` can be written: its directory exists and is writable, and it is not a directory itself."""
-    p = Path(path)
-    parent = p.resolve().parent
-    if not parent.is_dir():
-        raise ConfigError(f"{option}: directory {parent} does not exist")
-    if p.is_dir():
-        raise ConfigError(f"{option}: {p} is a directory")
-    if not os.access(parent, os.W_OK):
-        raise ConfigError(f"{option}: directory {parent} is not writable")
+    """``path`` can be written (:func:`forceskills.output_paths.check_writable`: its directory exists
+    and is writable, it is not a directory, the system takes the name)."""
+    check_writable(option, path)
 
 
 def check_report_path(path: str | Path, option: str = "--report", given_as: str | None = None) -> None:

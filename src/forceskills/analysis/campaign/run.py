@@ -11,6 +11,7 @@ from typing import Any, TextIO
 
 from forceskills.analysis.campaign.jsonio import write_json_atomic
 from forceskills.analysis.campaign.local_pool import LocalPool
+from forceskills.analysis.campaign.paths import check_output_path
 from forceskills.analysis.campaign.progress import Progress
 from forceskills.analysis.campaign.ray_pool import RayPool
 from forceskills.analysis.campaign.report import build_report, check_resume, now_iso
@@ -75,8 +76,8 @@ def run_campaign(spec: CampaignSpec, *, backend: str = "local", workers: int | N
         raise ConfigError("--address is only for --backend ray")
     check_trial_timeout(trial_timeout_s)
     path = Path(report_path) if report_path else None
-    if path is not None and not path.resolve().parent.is_dir():
-        raise ConfigError(f"--report: directory {path.resolve().parent} does not exist")
+    if path is not None:
+        check_output_path(path, "--report")
     all_trials = spec.expand()
     done: list[dict[str, Any]] = check_resume(spec, resume) if resume is not None else []
     done_keys = {(int(t["cell"]), int(t["trial"])) for t in done}
