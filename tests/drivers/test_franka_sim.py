@@ -38,6 +38,17 @@ failure failed
 """
 
 
+GRASP = """
+program grasp_only
+task rel
+state grasp:
+    CloseGripper follower
+    timeout 8 s goto failed
+success done
+failure failed
+"""
+
+
 def _no_process_left(pid: int | None) -> bool:
     if pid is None:
         return True
@@ -96,6 +107,29 @@ def test_gripper_opens_without_blocking_and_releases_the_peg(peg) -> None:
     assert g.last["width"] > 0.07
     truth = peg.truth.truth()
     assert not truth["grasped"] and truth["hand_width_m"] > 0.07
+
+
+def test_a_grasp_that_does_not_settle_where_asked_ends_the_program_in_gripper_not_done() -> None:
+    """A grasp that must settle at 70 ± 1 mm, from the open hand (80 mm) holding the peg: the fingers
+    stop on the peg, far inside 70 mm. franky-sim answers the grasp as failed, as a real hand would,
+    and libfranka raises. Before, the program read the failed grasp as a finished one and went on to
+    'done' as if the part were held as asked. (Its own session: the module's arm has been left
+    unread by the test above, and would start with a backlog.)"""
+    from dataclasses import replace
+
+    setup = build_peg_cell({"robot": "franky-sim", "host": "auto"})
+    try:
+        g = setup.gripper
+        g.config = replace(g.config, grasp_width=0.07, epsilon=0.001)
+        res, fault = run_program(parse_program(GRASP), setup.cell(), 10.0)
+        healthy = setup.robot.health.ok()
+    finally:
+        setup.close()
+    assert not res.success and res.final_state == "failed", res.trace
+    reason = res.trace[-1]["reason"]
+    assert fault == "gripper" and reason.startswith("gripper: gripper 'follower': Franka Hand at "), reason
+    assert "grasp" in reason and "error" in g.last and res.trace[-1]["t"] < 8.0  # not the state's timeout
+    assert healthy  # the arm's link is fine: only the hand failed
 
 
 def test_unreachable_host_is_one_line_within_10_s() -> None:

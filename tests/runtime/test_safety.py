@@ -255,4 +255,4 @@ def test_a_rejected_trajectory_is_a_flagged_cycle() -> None:
 
 
 def test_fault_kinds_are_named() -> None:
-    assert {f.value for f in FaultKind} == {"", "measurement", "wrench_unknown", "communication", "robot"}
+    assert {f.value for f in FaultKind} == {"", "measurement", "wrench_unknown", "communication", "robot", "gripper"}

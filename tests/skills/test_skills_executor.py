@@ -22,6 +22,7 @@ import pytest
 
 from forceskills import load_robot
 from forceskills.control import ReactiveForceController
+from forceskills.hal import LinkFailure
 from forceskills.scenarios.cells import make_kinematic_cell
 from forceskills.sim.kinematic import SpringContact
 from forceskills.skills import (
@@ -488,6 +489,49 @@ def test_a_gripper_the_cell_does_not_have_is_refused_before_the_first_cycle(rig:
         assert port.commands == []
         port.names = ("leader", "follower")  # a cell that has it runs the same program
         assert run(prog, cell.cell, 1.0).success and port.commands == [("follower", True)]
+
+
+class FailingGrippers(NamedGrippers):
+    """A hand whose motion fails after ``busy`` polls (``set``: when commanded): a grasp that closed on
+    nothing, a gripper process that died."""
+
+    def __init__(self, busy: int, at: str = "poll") -> None:
+        super().__init__(("follower",))
+        self.busy, self.at, self.polls = busy, at, 0
+
+    def set_gripper(self, name: str, closed: bool) -> None:
+        super().set_gripper(name, closed)
+        if self.at == "set":
+            raise LinkFailure("the gripper process ended")
+
+    def gripper_busy(self, name: str) -> bool:
+        self.polls += 1
+        if self.polls > self.busy:
+            raise LinkFailure("grasp: CommandException: command failed")
+        return True
+
+
+@pytest.mark.parametrize("at", ["poll", "set"])
+def test_a_gripper_that_fails_ends_the_program_failed_not_done(rig: Rig, at: str) -> None:
+    """Before, the Franka Hand's failed grasp read as a finished one: the program went on (here to
+    'done') as if the part were held. Now the cell latches the fault ``gripper`` and the program ends in
+    its failure state; the arm holds meanwhile, and the port is not asked again."""
+    c, x0 = make(rig)
+    cell = make_kinematic_cell(c, rig.q0)
+    port = FailingGrippers(busy=10, at=at)
+    cell.cell.grippers = port
+    prog = Program("grip", (State("grasp", CloseGripper("follower"), (Timeout(1.5, "failed"),)),
+                            State("lift", MoveAlong("z", 0.01), (Timeout(0.2, "done"),)),
+                            Success("done"), Failure("failed")))
+    res = run(prog, cell.cell, 2.0)
+    assert not res.success and res.final_state == "failed", res.trace
+    assert [e["state"] for e in res.trace] == ["grasp", "failed"]
+    assert res.fault == "gripper"
+    want = "the gripper process ended" if at == "set" else "grasp: CommandException: command failed"
+    assert res.trace[-1]["reason"] == f"gripper: gripper 'follower': {want}"
+    assert port.commands == [("follower", True)] and port.polls == (0 if at == "set" else 11)
+    c.evaluate_tasks(cell.plant.q, cell.plant.v)
+    assert np.abs(c.x - x0).max() < 1e-9  # nothing moved: the lift never ran
 
 
 def test_dwell_for_holds_the_guard(rig: Rig) -> None:

@@ -32,7 +32,7 @@ import numpy as np
 
 from forceskills.control.controller import ReactiveForceController
 from forceskills.errors import ConfigError
-from forceskills.hal import GripperPort, Measurement, PosePending, PoseSource, RobotInterface
+from forceskills.hal import GripperPort, LinkFailure, Measurement, PosePending, PoseSource, RobotInterface
 from forceskills.runtime.feedback import CommandFeedback
 from forceskills.runtime.safety import (
     CommandCheck,
@@ -270,12 +270,29 @@ class Cell:
 
     # ------------------------------------------------------------ ports
     def set_gripper(self, name: str, closed: bool) -> None:
+        """Start a gripper's motion. A port that fails (LinkFailure: the motion failed, its link was
+        lost) latches the fault ``gripper``: the program ends in its failure state at the next read."""
         if self.grippers is None:
             raise ConfigError("this cell has no gripper")
-        self.grippers.set_gripper(name, closed)
+        if self.fault is FaultKind.GRIPPER:
+            return
+        try:
+            self.grippers.set_gripper(name, closed)
+        except LinkFailure as exc:
+            self._set_fault(FaultKind.GRIPPER, f"gripper '{name}': {exc}")
 
     def gripper_busy(self, name: str) -> bool:
-        return self.grippers is not None and self.grippers.gripper_busy(name)
+        """True while the gripper moves; True too once it failed (fault ``gripper``), so that the state
+        waiting for it never takes a failed motion for a finished one."""
+        if self.grippers is None:
+            return False
+        if self.fault is FaultKind.GRIPPER:
+            return True
+        try:
+            return self.grippers.gripper_busy(name)
+        except LinkFailure as exc:
+            self._set_fault(FaultKind.GRIPPER, f"gripper '{name}': {exc}")
+            return True
 
     def gripper_refusal(self, name: str) -> str | None:
         """Why this cell cannot command gripper ``name`` (None: it can, or only the robot knows). The

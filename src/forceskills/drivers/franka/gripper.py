@@ -6,7 +6,11 @@ Python's GIL while they do, so the hand is driven from its own small process
 command and returns at once; ``gripper_busy`` is True until that process
 reports the motion done. ``closed=True`` grasps (``grasp_width`` m at
 ``force`` N, success within ±``epsilon`` m), ``closed=False`` opens to
-``open_width`` m. The result of the last motion is in :attr:`FrankaGripper.last`.
+``open_width`` m. The result of the last motion is in :attr:`FrankaGripper.last`; a motion that
+failed (libfranka's exception, e.g. a grasp whose fingers settled outside ``width`` ± ``epsilon``, or
+``False`` from it) and a gripper process that ended are a LinkFailure from :meth:`gripper_busy` or
+:meth:`FrankaGripper.set_gripper`, which the cell latches as the fault ``gripper``: the program never
+takes a failed grasp for a part held.
 """
 
 from __future__ import annotations
@@ -22,6 +26,9 @@ from typing import Any
 
 from forceskills.errors import ConfigError
 from forceskills.hal import LinkFailure
+
+#: the reply that stands for the hand's process gone (its pipe closed)
+_ENDED = "the gripper process ended"
 
 
 @dataclass(frozen=True)
@@ -46,6 +53,8 @@ class FrankaGripper:
         self.host = str(host)
         self.config = cfg = config or GripperConfig()
         self._busy = False
+        self._op = ""
+        self._inflight = 0
         self._closed = False
         #: the outcome of the last motion: ``{"ok": bool, "width": float}`` or ``{"error": str}``
         self.last: dict[str, Any] = {}
@@ -73,7 +82,7 @@ class FrankaGripper:
             if self._out.poll(timeout):
                 return json.loads(self._out.recv_bytes().decode())
         except (EOFError, OSError, ValueError):
-            return {"error": "the gripper process ended"}
+            return {"error": _ENDED}
         return None
 
     def gripper_refusal(self, name: str) -> str | None:
@@ -95,20 +104,33 @@ class FrankaGripper:
                if closed else {"op": "move", "width": c.open_width, "speed": c.speed})
         try:
             self._cmd.send_bytes(json.dumps(msg).encode())
-            self._busy = True
         except (EOFError, OSError):
-            self.last = {"error": "the gripper process ended"}
-            self._busy = False
+            self.last = {"error": _ENDED}
+            self._busy, self._inflight = False, 0
+            raise LinkFailure(f"Franka Hand at {self.host}: {_ENDED}") from None
+        self._op = str(msg["op"])
+        self._inflight += 1  # the hand's process takes its commands in order, one reply each
+        self._busy = True
 
     def gripper_busy(self, name: str) -> bool:
-        """True until the hand reports the last motion done (or failed: see :attr:`last`)."""
+        """True until the hand reports the last command's motion done (a command sent while another
+        still ran is answered after it: the earlier reply does not end the later motion). The last
+        command's motion failing is a LinkFailure (its outcome is in :attr:`last`)."""
         self._name(name)
-        if self._busy:
+        while self._busy:
             reply = self._reply(0.0)
-            if reply is not None:
-                self.last = reply
-                self.width = float(reply.get("width", self.width))
-                self._busy = False
+            if reply is None:
+                break
+            self.last = reply
+            self.width = float(reply.get("width", self.width))
+            ended = reply.get("error") == _ENDED
+            self._inflight = 0 if ended else self._inflight - 1
+            if self._inflight > 0:
+                continue  # an earlier command's reply: the last one still moves
+            self._busy = False
+            if "error" in reply or reply.get("ok") is not True:
+                why = reply.get("error") or f"the hand reports it failed (width {self.width * 1e3:.1f} mm)"
+                raise LinkFailure(f"Franka Hand at {self.host}: {self._op}: {why}")
         return self._busy
 
     def close(self) -> None:
