@@ -1,7 +1,7 @@
 """The Franka Hand's port (``drivers/franka/gripper.py``) and its process, against a stand-in for
-pylibfranka's ``Gripper`` (its API: ``read_once().width``, ``move``, ``grasp``; a grasp that closes on
-nothing raises, as libfranka's does on the hand's ``kFail``). franky-sim covers the real protocol in
-``test_franka_sim.py``; this covers what franky-sim cannot be made to do on cue."""
+pylibfranka's ``Gripper`` (its API: ``read_once().width``, ``move``, ``grasp``; a grasp whose fingers
+settle outside width ± ε raises, as libfranka does on the hand's ``kFail``). franky-sim covers the real
+protocol in ``test_franka_sim.py``; this covers what franky-sim cannot be made to do on cue."""
 
 from __future__ import annotations
 
@@ -72,7 +72,7 @@ def _wait(g: FrankaGripper, limit_s: float = 5.0) -> list[float]:
     return busy
 
 
-def test_a_grasp_that_closes_on_nothing_is_a_link_failure(hand) -> None:
+def test_a_grasp_libfranka_reports_failed_is_a_link_failure(hand) -> None:
     g = hand(grasp="fail")
     g.set_gripper("follower", True)
     with pytest.raises(LinkFailure, match=r"Franka Hand at 127\.0\.0\.1: grasp: RuntimeError: libfranka gripper"):

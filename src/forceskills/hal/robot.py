@@ -102,7 +102,7 @@ class GripperPort(Protocol):
     A port that knows its names locally may also have ``gripper_refusal(name) -> str | None``
     (why ``name`` is not one of them; None when it is): a program naming another is then refused
     before motion. Without it (a robot that answers for itself) the robot's refusal is a fault.
-    A motion that fails (a grasp that closed on nothing) or a gripper link that is lost is a
+    A motion that fails (a grasp whose fingers did not settle where asked) or a gripper link that is lost is a
     :class:`LinkFailure` from either method; the cell latches it as the fault ``gripper``."""
 
     def set_gripper(self, name: str, closed: bool) -> None:

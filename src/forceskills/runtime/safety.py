@@ -51,7 +51,7 @@ class FaultKind(str, Enum):
     COMMUNICATION = "communication"
     #: the robot itself stopped (a reflex, motors off): ``fault_detail`` names it
     ROBOT = "robot"
-    #: a gripper's motion failed (a grasp that closed on nothing) or its link was lost
+    #: a gripper's motion failed (a grasp whose fingers did not settle where asked) or its link was lost
     GRIPPER = "gripper"
 
 
