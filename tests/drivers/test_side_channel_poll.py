@@ -479,10 +479,10 @@ def test_a_stale_command_delivered_after_a_newer_one_is_acknowledged_and_not_app
     g, order = _Grippers(), CommandOrder()
     replies = [json.loads(handle(_cmd(i, "left", c), g, None, order=order)) for i, c in ((9, False), (5, True))]
     assert replies == [{"ok": True, "id": 9}, {"ok": True, "stale": True, "id": 5}]
-    assert g.closed["left"] is False and g.applied == [("left", False)] and order.stale == 1
+    assert g.closed["left"] is False and g.applied == [("left", False)] and order.stale_count == 1
     # the same command again (a re-send whose first copy arrived) is not applied twice
     handle(_cmd(9, "left", False), g, None, order=order)
-    assert g.applied == [("left", False)] and order.stale == 2
+    assert g.applied == [("left", False)] and order.stale_count == 2
     # the order is per gripper, and per session: a new client (ids from 1 again) is applied
     handle(_cmd(3, "right", True), g, None, order=order)
     handle(_cmd(1, "left", True, session=8), g, None, order=order)
@@ -492,6 +492,16 @@ def test_a_stale_command_delivered_after_a_newer_one_is_acknowledged_and_not_app
         handle(req, g, None, order=order)
     handle(_cmd(1, "left", False, session=8), g, None)
     assert g.applied[-3:] == [("left", False), ("left", True), ("left", False)]
+
+
+
+def test_a_refused_command_is_refused_again_when_re_sent() -> None:
+    """Its refusal may be the reply that was lost: the re-send (same id) is applied, and refused, again,
+    not acknowledged as a duplicate of a command that never took effect."""
+    g, order = _Grippers(), CommandOrder()
+    first = json.loads(handle(_cmd(4, "middle", True), g, None, order=order))
+    again = json.loads(handle(_cmd(4, "middle", True), g, None, order=order))
+    assert not first["ok"] and not again["ok"] and "middle" in again["error"] and order.stale_count == 0
 
 
 def test_the_client_sends_its_session_with_each_command_and_keeps_it() -> None:

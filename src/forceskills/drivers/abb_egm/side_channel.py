@@ -52,20 +52,31 @@ class CommandOrder:
     def __init__(self) -> None:
         self.last: dict[str, tuple[int, int]] = {}
         #: commands acknowledged and not applied (older than one applied, or a duplicate of it)
-        self.stale = 0
+        self.stale_count = 0
 
-    def admit(self, name: str, req: dict) -> bool:
-        """Whether the command ``req`` for gripper ``name`` is to be applied (then it is the last). One
-        without an integer session and id (an older client) is always applied."""
+    @staticmethod
+    def _key(req: dict) -> tuple[int, int] | None:
         session, rid = req.get("session"), req.get("id")
         if type(session) is not int or type(rid) is not int:  # noqa: E721 - JSON's true is an int
-            return True
-        last = self.last.get(name)
-        if last is not None and last[0] == session and rid <= last[1]:
-            self.stale += 1
+            return None
+        return session, rid
+
+    def stale(self, name: str, req: dict) -> bool:
+        """Whether the command ``req`` for gripper ``name`` is older than (or the same as) the last one
+        applied to it in its session: acknowledged, not applied. One without an integer session and id
+        (an older client) is never stale."""
+        key, last = self._key(req), self.last.get(name)
+        if key is None or last is None or last[0] != key[0] or key[1] > last[1]:
             return False
-        self.last[name] = (session, rid)
+        self.stale_count += 1
         return True
+
+    def applied(self, name: str, req: dict) -> None:
+        """``req`` was applied to gripper ``name`` (a command that failed is not: its re-send is applied,
+        and refused, again)."""
+        key = self._key(req)
+        if key is not None:
+            self.last[name] = key
 
 
 def handle(request: bytes, grippers, poses, ops=None, order: CommandOrder | None = None) -> bytes:
@@ -84,10 +95,12 @@ def handle(request: bytes, grippers, poses, ops=None, order: CommandOrder | None
                 raise ValueError("this robot has no grippers")
             name, closed = str(req["name"]), bool(req["closed"])
             out: dict = {"ok": True}
-            if order is None or order.admit(name, req):
-                grippers.set_gripper(name, closed)
-            else:
+            if order is not None and order.stale(name, req):
                 out["stale"] = True
+            else:
+                grippers.set_gripper(name, closed)
+                if order is not None:
+                    order.applied(name, req)
         elif op == "gripper_busy":
             if grippers is None:
                 raise ValueError("this robot has no grippers")

@@ -557,7 +557,7 @@ class FakeYuMi:
     def stats(self) -> dict:
         out: dict = {"ticks": self.tick, "lockstep_timeouts": self.lockstep_timeouts, "late_ticks": self.late_ticks,
                      "side_requests": self.side_requests, "looks_delayed": self.looks_delayed,
-                     "gripper_commands_stale": self.side_order.stale, "torque_sent": self.torque_sent}
+                     "gripper_commands_stale": self.side_order.stale_count, "torque_sent": self.torque_sent}
         for a in self.arms:
             out[a.name] = {"sent": a.sent, "replies": a.replies, "replies_bad": a.replies_bad,
                            "replies_dropped": a.replies_dropped, "nonfinite_received": a.nonfinite_received,
