@@ -420,6 +420,42 @@ def test_a_slow_look_through_egm_holds_the_state_and_the_insertion_goes_on(tmp_p
     print(f"\nlook 30 ticks late: {m['pose_wait_cycles']} cycles held, insertion {m['insertion_time_s']:.3f} s")
 
 
+LOOK_TWICE = """
+program look_twice
+task rel
+pose appr_ins from cell
+state first_look:
+    MoveTo appr_ins [v_max = 50 mm/s]
+    timeout 0.2 s goto second_look
+state second_look:
+    MoveTo appr_ins [v_max = 50 mm/s]
+    timeout 10 s goto failed
+success done
+failure failed
+"""
+
+
+def test_a_state_left_while_its_look_is_pending_cancels_it_through_egm(tmp_path) -> None:
+    """Every look is answered 100 ticks (0.4 s) after it came. The first state gives up after 0.2 s;
+    the second asks for the same pose and must wait for its own look (the fake answers two), not take
+    the first one's answer, which is 0.2 s older. Before, the second state took it: one look answered,
+    about 100 cycles held in all instead of 150."""
+    program = tmp_path / "look_twice.task"
+    program.write_text(LOOK_TWICE)
+    rep = tmp_path / "r.json"
+    out = subprocess.run([*CLI, "run", "peg-in-hole", "--set", "robot=egm-fake", "--set", "egm_clock=lockstep",
+                          "--set", "egm_look_delay_ticks=100", "--set", f"program={program}",
+                          "--report", str(rep)], capture_output=True, text=True, timeout=300)
+    assert "Traceback" not in out.stderr, out.stderr
+    r = json.loads(rep.read_text())
+    m = r["metrics"]
+    assert [e["state"] for e in r["trace"]] == ["first_look", "second_look", "done"], r["trace"]
+    assert m["fault"] == "" and m["fake_nonfinite_received"] == 0
+    assert r["fake"]["looks_delayed"] == 2
+    # the first state's 0.2 s (50 cycles, and the one that timed out) and the second look's 100 ticks
+    assert 145 <= m["pose_wait_cycles"] <= 155, m["pose_wait_cycles"]
+
+
 def test_a_look_never_answered_through_egm_ends_the_program_failed_with_the_arms_held(tmp_path) -> None:
     """The fake holds every look back for good. The state holds while the side channel re-sends the look;
     the program then ends in 'failed', exit 1, the arms at rest, nothing non-finite sent. Which ends it
