@@ -356,12 +356,15 @@ class SlowLook:
         self.asks: dict[str, int] = {}
 
         self.cancels = 0
+        #: per name, another number of pending asks than ``wait``
+        self.wait_for: dict[str, int] = {}
 
     def named_pose(self, name: str) -> object:
         from forceskills.hal import POSE_PENDING
 
         n = self.asks[name] = self.asks.get(name, 0) + 1
-        return POSE_PENDING if n <= self.wait else self.inner.named_pose(name)  # type: ignore[attr-defined]
+        wait = self.wait_for.get(name, self.wait)
+        return POSE_PENDING if n <= wait else self.inner.named_pose(name)  # type: ignore[attr-defined]
 
     def cancel_looks(self) -> None:
         """The looks asked so far are forgotten: the next ask is a new look, ``wait`` asks long again."""
@@ -428,6 +431,19 @@ def test_a_state_left_while_looking_cancels_its_look_so_the_next_ask_is_a_new_lo
     assert res.pose_wait_cycles == (in_a + 1) + wait
     c.evaluate_tasks(cell.plant.q, cell.plant.v)
     assert c.x[2] == pytest.approx(x0[2] - 0.002, abs=2e-4)
+
+
+def test_a_look_answered_none_while_another_is_pending_cancels_the_other(rig: Rig) -> None:
+    """Two parts look (x and z). 'near_x' comes back unknown (no fallback: the state fails), while
+    'near_z' is still being looked for: its look is cancelled with the state, not left for a later ask."""
+    c, x0, cell, look = _slow_cell(rig, 3, lambda x0: {"near_z": {"z": x0[2] - 0.001}})
+    look.wait_for = {"near_z": 100}
+    prog = Program("two", (State("a", MoveTo("near_x") + MoveTo("near_z"), (Timeout(2.0, "failed"),)),
+                           Success("done"), Failure("failed")),
+                   (Pose("near_x", from_cell=True), Pose("near_z", from_cell=True)))
+    res = run(prog, cell.cell, 3.0)
+    assert res.final_state == "failed" and res.trace[-1]["reason"] == "pose 'near_x' is not provided by the cell"
+    assert look.cancels == 1
 
 
 def test_a_state_whose_looks_were_answered_cancels_nothing(rig: Rig) -> None:

@@ -447,12 +447,15 @@ class Executor:
         """Ask the cell again for the poses of the parts still waiting; set the commands of those
         answered (the other axes keep theirs)."""
         k = self.state.index
-        waiting = list(self._pending)
-        self._pending.clear()
         dyn: dict[int, AxisCommand] = {}
-        for p in waiting:
+        for p in list(self._pending):
             assert p.enter is not None
-            if not self._entered(k, p, p.enter(self.cell), dyn, t):
+            got = p.enter(self.cell)
+            if got is POSE_PENDING:
+                continue
+            self._pending.remove(p)
+            # a failed entry leaves the state with the others still pending: their looks are cancelled
+            if not self._entered(k, p, got, dyn, t):
                 return
         pool = self.bound.pool
         set_command = self.controller.set_command
