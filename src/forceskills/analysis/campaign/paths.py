@@ -16,17 +16,12 @@ def is_gzipped_name(path: str | Path) -> bool:
     return Path(path).suffix.lower() == ".gz"
 
 
-def check_output_path(path: str | Path, option: str) -> None:
-    """``path`` can be written (:func:`forceskills.output_paths.check_writable`: its directory exists
-    and is writable, it is not a directory, the system takes the name)."""
-    check_writable(option, path)
-
-
 def check_report_path(path: str | Path, option: str = "--report", given_as: str | None = None) -> None:
-    """``path`` can take a campaign's report: :func:`check_output_path` passes, and the name ends in
-    ``.json`` or ``.json.gz`` (as ``run --report`` and ``bench --report`` want ``.json``).
+    """``path`` can take a campaign's report: :func:`~forceskills.output_paths.check_writable` passes,
+    and the name ends in ``.json`` or ``.json.gz`` (as ``run --report`` and ``bench --report`` want
+    ``.json``).
     ``given_as`` names the option the name came from when ``option`` defaulted to it (``--resume``)."""
-    check_output_path(path, option)
+    check_writable(option, path)
     name = str(path)
     if not name.lower().endswith(REPORT_SUFFIXES):
         source = f" (the {given_as} file; give --report FILE.json to continue it there)" if given_as else ""

@@ -11,13 +11,13 @@ from typing import Any, TextIO
 
 from forceskills.analysis.campaign.jsonio import write_json_atomic
 from forceskills.analysis.campaign.local_pool import LocalPool
-from forceskills.analysis.campaign.paths import check_output_path
 from forceskills.analysis.campaign.progress import Progress
 from forceskills.analysis.campaign.ray_pool import RayPool
 from forceskills.analysis.campaign.report import build_report, check_resume, now_iso
 from forceskills.analysis.campaign.runner import DEFAULT_TRIAL_TIMEOUT_S, InlineRunner, TrialRunner
 from forceskills.analysis.campaign.spec import CampaignSpec
 from forceskills.errors import ConfigError
+from forceskills.output_paths import check_writable
 
 #: the backends :func:`make_runner` knows (``inline`` is for tests and debugging, not on the CLI)
 BACKENDS = ("local", "ray", "inline")
@@ -77,7 +77,7 @@ def run_campaign(spec: CampaignSpec, *, backend: str = "local", workers: int | N
     check_trial_timeout(trial_timeout_s)
     path = Path(report_path) if report_path else None
     if path is not None:
-        check_output_path(path, "--report")
+        check_writable("--report", path)
     all_trials = spec.expand()
     done: list[dict[str, Any]] = check_resume(spec, resume) if resume is not None else []
     done_keys = {(int(t["cell"]), int(t["trial"])) for t in done}

@@ -20,10 +20,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from forceskills.analysis.campaign.paths import check_output_path
 from forceskills.analysis.campaign.stats import wilson_interval
 from forceskills.analysis.campaign.table import DEFAULT_TARGET, fmt_pct, versus_target
 from forceskills.errors import ConfigError
+from forceskills.output_paths import check_writable
 
 #: preferred (x, y) keys of the map
 PREFERRED_AXES: tuple[str, str] = ("x_offset_mm", "phi_offset_deg")
@@ -65,7 +65,7 @@ def check_plot_args(spec: Any, path: str | Path, requested: str | None) -> None:
     p = Path(path)
     if p.suffix.lower() != ".png":
         raise ConfigError(f"--plot: the success map is a PNG: expected FILE.png, got '{path}'")
-    check_output_path(p, "--plot")
+    check_writable("--plot", p)
     _matplotlib()
 
 

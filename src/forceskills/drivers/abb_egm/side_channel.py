@@ -44,6 +44,8 @@ import time
 from forceskills.hal import POSE_PENDING, LinkFailure, PosePending
 
 MAX_BYTES = 8192
+#: how a server's error reply begins for a request it does not have (an older server)
+UNKNOWN_OP = "unknown op"
 
 
 class CommandOrder:
@@ -119,7 +121,7 @@ def handle(request: bytes, grippers, poses, ops=None, order: CommandOrder | None
             out = dict(ops[op](req))
             out["ok"] = True
         else:
-            raise ValueError(f"unknown op {op!r}")
+            raise ValueError(f"{UNKNOWN_OP} {op!r}")
     except Exception as exc:  # a bad request gets an error reply, not a dead server
         out = {"ok": False, "error": str(exc) or type(exc).__name__}
     out["id"] = rid
@@ -308,7 +310,7 @@ class SideChannelClient:
         try:
             rep = self._call("gripper_refusal", name=name)
         except SideChannelError as exc:
-            if "unknown op" in str(exc):  # a server without the request: the robot answers in the loop
+            if UNKNOWN_OP in str(exc):  # a server without the request: the robot answers in the loop
                 return None
             return f"gripper '{name}': {exc}"
         refusal = rep.get("refusal")
