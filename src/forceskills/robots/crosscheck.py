@@ -33,14 +33,16 @@ def check_configurations(q_min: np.ndarray, q_max: np.ndarray, n_random: int = N
     return [np.clip(np.zeros_like(q_min), q_min, q_max)] + [rng.uniform(lo, hi) for _ in range(n_random)]
 
 
-def shared_frames(model: pin.Model, m: mujoco.MjModel,
-                  site_ids: Mapping[str, int] | None = None) -> list[tuple[int, str, int]]:
+def shared_frames(model: pin.Model, m: mujoco.MjModel, site_ids: Mapping[str, int] | None = None,
+                  body_ids: Mapping[str, int] | None = None) -> list[tuple[int, str, int]]:
     """(Pinocchio frame id, "body" or "site", MuJoCo id) of the frames both models have:
-    BODY frames by body name, and the sites (by name unless ``site_ids`` maps them)."""
+    BODY frames and sites, by name unless ``body_ids``/``site_ids`` map them
+    (an unnamed MuJoCo body or site has a made-up name in the model)."""
     out: list[tuple[int, str, int]] = []
     for fid, f in enumerate(model.frames):
         if f.type == pin.FrameType.BODY:
-            bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f.name)
+            bid = body_ids.get(f.name, -1) if body_ids is not None else mujoco.mj_name2id(
+                m, mujoco.mjtObj.mjOBJ_BODY, f.name)
             if bid >= 0:
                 out.append((fid, "body", bid))
         elif f.type == pin.FrameType.OP_FRAME:

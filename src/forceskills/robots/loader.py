@@ -18,8 +18,10 @@ from __future__ import annotations
 import math
 import os
 import sys
-from dataclasses import dataclass
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import AbstractSet as Set
 from typing import Any, Callable, Mapping, Sequence
 
 import mujoco
@@ -37,7 +39,7 @@ from forceskills.robots.limits import (
     resolve_limits,
 )
 from forceskills.robots.model import UNBOUNDED_Q, ArmGroup, RobotModel
-from forceskills.robots.mujoco_tree import pinocchio_from_mujoco
+from forceskills.robots.mujoco_tree import joint_couplings, pinocchio_from_mujoco
 from forceskills.robots.urdf import mujoco_kinematics_of_urdf, one_line, read_urdf
 
 __all__ = ["DATA_DIR", "DEFAULT_A_MAX", "DEFAULT_V_MAX", "LOAD_KEYS", "SHIPPED", "RobotSpec", "load_options",
@@ -174,6 +176,12 @@ class _Description:
     floating: dict[str, str]
     #: what the reader interpreted (for the limit notes)
     notes: str = ""
+    #: joints the file couples to others (a URDF <mimic>, an MJCF equality) -> how
+    couplings: dict[str, str] = field(default_factory=dict)
+    #: BODY frames -> MuJoCo body ids (MJCF), None to match bodies by name
+    body_ids: dict[str, int] | None = None
+    #: names a body and a site of the file share (MJCF): not an ee
+    shared_names: set[str] = field(default_factory=set)
 
 
 def _read_mjcf(path: Path, pinocchio_parser: bool = False) -> _Description:
@@ -189,10 +197,13 @@ def _read_mjcf(path: Path, pinocchio_parser: bool = False) -> _Description:
             jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, full.names[j])
             if jid >= 0:
                 qpos_of[full.names[j]] = int(m.jnt_qposadr[jid])
-        return _Description(path, "MJCF", full, m, qpos_of, None, mujoco_file_limits(m), {})
+        names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}" for j in range(m.njnt)]
+        return _Description(path, "MJCF", full, m, qpos_of, None, mujoco_file_limits(m), {},
+                            couplings=joint_couplings(m, names))
     tree = pinocchio_from_mujoco(m)
     return _Description(path, "MJCF", tree.model, m, tree.joint_qpos, tree.site_ids, mujoco_file_limits(m),
-                        tree.floating)
+                        tree.floating, couplings=tree.couplings, body_ids=tree.body_ids,
+                        shared_names=tree.shared_names)
 
 
 def _read_urdf(path: Path, check: bool) -> _Description:
@@ -207,16 +218,30 @@ def _read_urdf(path: Path, check: bool) -> _Description:
     notes = (f"position: {', '.join(u.equal_limits)} unbounded (lower = upper in the file, read as MuJoCo "
              "does)" if u.equal_limits else "")
     return _Description(path, "URDF", u.model, m, qpos_of, None, {"v_max": u.velocity, "tau_max": u.effort}, {},
-                        notes)
+                        notes, couplings=u.couplings)
+
+
+def _root_element(path: Path) -> str | None:
+    """The XML root element's tag, or None where the file does not parse far enough."""
+    try:
+        for _event, element in ET.iterparse(path, events=("start",)):
+            return str(element.tag)
+    except ET.ParseError:
+        return None
+    return None
 
 
 def _read(path: Path, check: bool, pinocchio_mjcf: bool = False) -> _Description:
+    """The file read by its root element (``<robot>``: URDF, ``<mujoco>``: MJCF), whatever its suffix."""
     suffix = path.suffix.lower()
-    if suffix in _MJCF_SUFFIXES:
-        return _read_mjcf(path, pinocchio_mjcf)
-    if suffix == ".urdf":
+    if suffix not in _MJCF_SUFFIXES + (".urdf",):
+        raise RobotModelError(f"cannot load '{path}': unknown description format (expected .xml/.mjcf or .urdf)")
+    root = _root_element(path)
+    if root == "robot":
         return _read_urdf(path, check)
-    raise RobotModelError(f"cannot load '{path}': unknown description format (expected .xml/.mjcf or .urdf)")
+    if root == "mujoco" or suffix in _MJCF_SUFFIXES:
+        return _read_mjcf(path, pinocchio_mjcf)
+    return _read_urdf(path, check)  # not parseable, or another root: the URDF reader names what is wrong
 
 
 def _joint_kind(model: pin.Model, jid: int) -> str:
@@ -227,20 +252,34 @@ def _is_one_dof(model: pin.Model, jid: int) -> bool:
     return model.joints[jid].nq == 1 and model.joints[jid].nv == 1
 
 
-def _frame(model: pin.Model, where: str, frame: str) -> pin.Frame:
+def _floating_hint(floating: Mapping[str, str]) -> str:
+    free = sorted(set(floating.values()))
+    if not free:
+        return ""
+    return (f"; the subtrees of free joints ({', '.join(free)}) are left out: a floating base cannot be "
+            "controlled (weld it: remove the free joint)")
+
+
+def _frame(model: pin.Model, where: str, frame: str, floating: Mapping[str, str],
+           shared: Set[str] = frozenset()) -> pin.Frame:
+    if frame in shared:
+        raise RobotModelError(f"{where}: '{frame}' names both a body and a site of the file, so it cannot name the "
+                              "ee; rename one of them")
     for f in model.frames:
         if f.name == frame and f.type in (pin.FrameType.BODY, pin.FrameType.OP_FRAME):
             return f
-    names = sorted({f.name for f in model.frames if f.type in (pin.FrameType.BODY, pin.FrameType.OP_FRAME)})
-    raise RobotModelError(f"{where}: no frame '{frame}' to use as ee; frames (bodies and sites): {', '.join(names)}")
-
-
-def _chain(model: pin.Model, where: str, frame: str, floating: Mapping[str, str]) -> list[str]:
-    """The joints from the world to ``frame``, root first (1-DoF joints only, else a clear error)."""
     if frame in floating:
         raise RobotModelError(f"{where}: frame '{frame}' is on a floating body (free joint '{floating[frame]}'): "
                               "a floating-base arm cannot be controlled; weld its base (remove the free joint)")
-    f = _frame(model, where, frame)
+    names = sorted({f.name for f in model.frames if f.type in (pin.FrameType.BODY, pin.FrameType.OP_FRAME)})
+    raise RobotModelError(f"{where}: no frame '{frame}' to use as ee; frames (bodies and sites): "
+                          f"{', '.join(names) or 'none'}{_floating_hint(floating)}")
+
+
+def _chain(model: pin.Model, where: str, frame: str, floating: Mapping[str, str],
+           shared: Set[str] = frozenset()) -> list[str]:
+    """The joints from the world to ``frame``, root first (1-DoF joints only, else a clear error)."""
+    f = _frame(model, where, frame, floating, shared)
     chain = [int(j) for j in model.supports[f.parentJoint]][1:]
     if not chain:
         raise RobotModelError(f"{where}: frame '{frame}' is fixed to the world: no joint moves it; choose the "
@@ -260,6 +299,7 @@ def _resolve_selection(
     joints: str | Sequence[str] | None,
     default_uncontrolled: Callable[[str], bool],
     robot: str,
+    floating: Mapping[str, str],
 ) -> tuple[list[str], dict[str, ArmGroup]]:
     if joints is None:
         selected = [j for j in all_joints if not default_uncontrolled(j)]
@@ -275,13 +315,24 @@ def _resolve_selection(
             f"robot '{robot}' has no joint group '{joints}'; valid selections: {', '.join(valid)}"
         )
     selected = list(joints)
+    if not selected:
+        raise RobotModelError(f"robot '{robot}': the joint selection is empty; name at least one joint "
+                              f"(joints: {', '.join(all_joints) or 'none'})")
     unknown = [j for j in selected if j not in all_joints]
     if unknown:
+        gone = [j for j in unknown if j in floating]
+        why = (f" ({', '.join(gone)} under free joint {', '.join(sorted({floating[j] for j in gone}))}: a floating "
+               "base cannot be controlled; weld it: remove the free joint)") if gone else ""
         raise RobotModelError(
-            f"robot '{robot}' has no joint(s) {', '.join(unknown)}; joints: {', '.join(all_joints)}"
+            f"robot '{robot}' has no joint(s) {', '.join(unknown)}{why}; joints: {', '.join(all_joints) or 'none'}"
         )
     if len(set(selected)) != len(selected):
         raise RobotModelError(f"joint selection for '{robot}' names a joint twice")
+    in_file_order = sorted(selected, key=all_joints.index)
+    if selected != in_file_order:
+        raise RobotModelError(
+            f"robot '{robot}': the joints are controlled in the file's order, and values given one per joint "
+            f"(v_max=a,b,...) follow it: list them as {','.join(in_file_order)}")
     kept = {k: g for k, g in groups.items() if set(g.joint_names) <= set(selected)}
     return selected, kept
 
@@ -297,19 +348,26 @@ def _with_ee(groups: dict[str, ArmGroup], selected: list[str], ee: str) -> dict[
 
 
 def _select(full: pin.Model, where: str, name: str, groups: dict[str, ArmGroup], joints: str | Sequence[str] | None,
-            ee: str | None, uncontrolled: Callable[[str], bool], floating: Mapping[str, str],
-            shipped: bool) -> tuple[list[str], dict[str, ArmGroup]]:
-    """The controlled joints and the groups that hold (see :func:`load_robot`)."""
+            ee: str | None, uncontrolled: Callable[[str], bool], desc: _Description,
+            shipped: bool) -> tuple[list[str], dict[str, ArmGroup], str]:
+    """The controlled joints, the groups that hold (see :func:`load_robot`) and
+    a note on the coupled joints a default selection left out."""
+    floating, couplings = desc.floating, desc.couplings
     all_joints = [full.names[j] for j in range(1, full.njoints)]
+    left_out = ""
     if ee is not None and joints is None:
-        selected = _chain(full, where, ee, floating)
+        selected = _chain(full, where, ee, floating, desc.shared_names)
         groups = {k: g for k, g in groups.items() if set(g.joint_names) <= set(selected)}
     else:
         one_dof = [full.names[j] for j in range(1, full.njoints) if _is_one_dof(full, j)]
         if joints is None:
-            selected, groups = _resolve_selection(one_dof, groups, None, uncontrolled, name)
+            coupled = [j for j in one_dof if j in couplings and not uncontrolled(j)]
+            selected, groups = _resolve_selection(one_dof, groups, None, lambda n: uncontrolled(n) or n in couplings,
+                                                  name, floating)
+            if coupled:
+                left_out = f"left out: {', '.join(coupled)} (joints the file couples cannot be controlled)"
         else:
-            selected, groups = _resolve_selection(all_joints, groups, joints, uncontrolled, name)
+            selected, groups = _resolve_selection(all_joints, groups, joints, uncontrolled, name, floating)
             for j in selected:
                 jid = full.getJointId(j)
                 if not _is_one_dof(full, jid):
@@ -317,17 +375,25 @@ def _select(full: pin.Model, where: str, name: str, groups: dict[str, ArmGroup],
                         f"{where}: joint '{j}' is {_joint_kind(full, jid)} ({full.joints[jid].nv} DoF): only "
                         "1-DoF joints can be controlled; leave it out of joints (it is then locked)")
         if ee is not None:
-            f = _frame(full, where, ee)
+            f = _frame(full, where, ee, floating, desc.shared_names)
             moving = {full.names[int(j)] for j in full.supports[f.parentJoint]}
             if not moving & set(selected):
                 raise RobotModelError(f"{where}: none of the selected joints moves ee frame '{ee}'; select the "
                                       "joints of its arm or leave joints out (the chain to ee is then used)")
     if not selected:
         raise RobotModelError(f"{where}: no joint to control (the file has no 1-DoF joint"
-                              f"{' outside the grippers' if shipped else ''}); a fixed structure cannot be controlled")
+                              f"{' outside the grippers' if shipped else ''}"
+                              f"{' not coupled to another' if couplings else ''}); a fixed structure cannot be "
+                              f"controlled{_floating_hint(floating)}")
+    coupled = [j for j in selected if j in couplings]
+    if coupled:
+        j = coupled[0]
+        raise RobotModelError(
+            f"{where}: joint '{j}' {couplings[j]}: the controller moves every controlled joint on its own, so a "
+            "coupled joint cannot be one; choose an ee or joints without it (it is then locked)")
     if ee is not None:
         groups = _with_ee(groups, selected, ee)
-    return selected, groups
+    return selected, groups, left_out
 
 
 def _lock_others(full: pin.Model, selected: Sequence[str]) -> tuple[pin.Model, list[str], dict[str, float]]:
@@ -368,6 +434,22 @@ def _position_limits(reduced: pin.Model, names: Sequence[str], where: str) -> tu
         reduced.lowerPositionLimit = lo
         reduced.upperPositionLimit = hi
     return lo, hi
+
+
+def _joint_springs(desc: _Description, joints: Sequence[str]) -> str:
+    """A note on the controlled joints with an MJCF joint spring (``stiffness``),
+    which the model leaves out (it is not gravity, and not a joint's friction)."""
+    if desc.mj is None or desc.fmt != "MJCF":
+        return ""
+    found = []
+    for j in joints:
+        jid = mujoco.mj_name2id(desc.mj, mujoco.mjtObj.mjOBJ_JOINT, j)
+        if jid >= 0 and float(desc.mj.jnt_stiffness[jid]) != 0.0:
+            found.append(f"{j} {float(desc.mj.jnt_stiffness[jid]):g}")
+    if not found:
+        return ""
+    return (f"joint springs not in the model (stiffness: {', '.join(found)}): the momentum observer reads a "
+            "spring's torque as an external one")
 
 
 def load_robot(
@@ -424,7 +506,7 @@ def load_robot(
         pid = full.getFrameId(parent)
         pf = full.frames[pid]
         full.addFrame(pin.Frame(fname, pf.parentJoint, pid, pf.placement * pin.SE3(placement), pin.FrameType.OP_FRAME))
-    selected, groups = _select(full, where, name, groups, joints, ee, uncontrolled, desc.floating, spec is not None)
+    selected, groups, left_out = _select(full, where, name, groups, joints, ee, uncontrolled, desc, spec is not None)
     reduced, red_names, locked = _lock_others(full, selected)
     lo, hi = _position_limits(reduced, red_names, where)
     if check and desc.mj is not None:
@@ -434,8 +516,9 @@ def load_robot(
                                   "kinematics cannot be checked; load it with check=False to skip the check")
         check_against_mujoco(path, reduced, tuple(red_names), desc.mj, desc.qpos_of,
                              {j: v for j, v in locked.items() if j in desc.qpos_of},
-                             shared_frames(reduced, desc.mj, desc.site_ids),
+                             shared_frames(reduced, desc.mj, desc.site_ids, desc.body_ids),
                              check_configurations(lo, hi))
+    springs = _joint_springs(desc, red_names)
     prismatic = [_joint_kind(reduced, reduced.getJointId(j)).startswith("P") for j in red_names]
     shipped_limits: dict[str, dict[str, float]] = {"v_max": dict(spec.v_max), "a_max": dict(spec.a_max)} if spec else {}
     given = {"v_max": v_max, "a_max": a_max, "tau_max": tau_max}
@@ -450,7 +533,8 @@ def load_robot(
         mjcf_path=path if desc.fmt == "MJCF" else None,
         urdf_path=path if desc.fmt == "URDF" else None,
         groups=groups,
-        limit_notes="; ".join(t for t in (lim.notes(spec.limit_notes if spec else ""), desc.notes) if t),
+        limit_notes="; ".join(t for t in (lim.notes(spec.limit_notes if spec else ""), desc.notes, left_out, springs)
+                              if t),
         limit_sources=lim.sources,
     )
 

@@ -18,7 +18,10 @@ compiles the file with MuJoCo and translates the compiled tree
   its subtree is not part of any robot and is left out;
 * bodies become ``BODY`` frames and sites ``OP_FRAME`` frames under their
   body; joint armature, damping and Coulomb friction (``frictionloss``) and
-  the model's gravity are copied, so ``crba`` gives MuJoCo's ``qM``.
+  the model's gravity are copied (zero where the file disables gravity), so
+  ``crba`` gives MuJoCo's ``qM``;
+* joints the file couples (equalities) are listed, for the loader to refuse
+  as controlled joints (:func:`joint_couplings`).
 """
 
 from __future__ import annotations
@@ -43,8 +46,8 @@ class MujocoTree:
     """A Pinocchio model of a compiled MuJoCo model, and how the two map.
 
     ``joint_qpos`` maps each Pinocchio joint name to its MuJoCo ``qpos``
-    address; ``floating`` names the bodies whose free joint made the loader
-    leave their subtree out (body name -> free joint name)."""
+    address; ``floating`` names what the loader left out with the subtree
+    of a free joint (body, site and joint names -> the free joint's name)."""
 
     model: pin.Model
     joint_qpos: dict[str, int]
@@ -52,6 +55,10 @@ class MujocoTree:
     #: MuJoCo body id of each Pinocchio BODY frame, and site id of each site frame
     body_ids: dict[str, int] = field(default_factory=dict)
     site_ids: dict[str, int] = field(default_factory=dict)
+    #: joints the file couples to others (:func:`joint_couplings`)
+    couplings: dict[str, str] = field(default_factory=dict)
+    #: names a body and a site share (the site's frame got another name)
+    shared_names: set[str] = field(default_factory=set)
 
 
 def _se3(quat_wxyz: np.ndarray, pos: np.ndarray) -> pin.SE3:
@@ -59,11 +66,68 @@ def _se3(quat_wxyz: np.ndarray, pos: np.ndarray) -> pin.SE3:
     return pin.SE3(pin.Quaternion(w, x, y, z).normalized().matrix(), np.asarray(pos, dtype=float).copy())
 
 
-def _unique(name: str, fallback: str, used: set[str]) -> str:
+def _unique(name: str, fallback: str, used: set[str], reserved: set[str]) -> str:
+    """``name`` if free, else a new name: an unnamed element's ``fallback``
+    (or a named one's ``name``) with ``_`` appended until it is neither used
+    nor one of the file's own names (``reserved``)."""
     out = name or fallback
-    while out in used:
+    while out in used or (out != name and out in reserved):
         out += "_"
     used.add(out)
+    return out
+
+
+def _names(m: mujoco.MjModel, obj: mujoco.mjtObj, n: int) -> list[str]:
+    return [mujoco.mj_id2name(m, obj, i) or "" for i in range(n)]
+
+
+def _ancestors(m: mujoco.MjModel, b: int) -> list[int]:
+    out = [b]
+    while out[-1] != 0:
+        out.append(int(m.body_parentid[out[-1]]))
+    return out
+
+
+def joint_couplings(m: mujoco.MjModel, joint_names: list[str]) -> dict[str, str]:
+    """The joints the file couples to others, with how (joint name -> text).
+
+    An active equality ties them: ``<joint>`` (one joint to another, or to a
+    constant), ``<tendon>`` (the joints of fixed tendons), ``<connect>`` and
+    ``<weld>`` (a closed loop: every joint on the paths from the two bodies
+    to their common ancestor). The controller moves each controlled joint
+    on its own, so a coupled joint cannot be one of them."""
+    out: dict[str, str] = {}
+
+    def note(joints: list[int], how: str) -> None:
+        for j in joints:
+            others = [joint_names[k] for k in sorted(set(joints)) if k != j]
+            out.setdefault(joint_names[j], f"{how}{' with ' + ', '.join(others) if others else ''}")
+
+    def body_of(kind: int, i: int) -> int:
+        return int(m.site_bodyid[i]) if kind == int(mujoco.mjtObj.mjOBJ_SITE) else i
+
+    for e in range(m.neq):
+        if not m.eq_active0[e]:
+            continue
+        etype, o1, o2 = int(m.eq_type[e]), int(m.eq_obj1id[e]), int(m.eq_obj2id[e])
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_EQUALITY, e)
+        label = f"equality '{name}'" if name else f"equality {e}"
+        if etype == int(mujoco.mjtEq.mjEQ_JOINT):
+            note([o1] + ([o2] if o2 >= 0 else []), f"coupled by {label} (<joint>)")
+        elif etype == int(mujoco.mjtEq.mjEQ_TENDON):
+            joints = [int(m.wrap_objid[w]) for t in (o1, o2) if t >= 0
+                      for w in range(int(m.tendon_adr[t]), int(m.tendon_adr[t]) + int(m.tendon_num[t]))
+                      if int(m.wrap_type[w]) == int(mujoco.mjtWrap.mjWRAP_JOINT)]
+            note(joints, f"coupled by {label} (<tendon>)")
+        elif etype in (int(mujoco.mjtEq.mjEQ_CONNECT), int(mujoco.mjtEq.mjEQ_WELD)):
+            kind = int(m.eq_objtype[e])
+            a, b = _ancestors(m, body_of(kind, o1)), _ancestors(m, body_of(kind, max(o2, 0)))
+            common = next(x for x in a if x in b)
+            loop = a[:a.index(common)] + b[:b.index(common)]
+            joints = [j for x in loop
+                      for j in range(int(m.body_jntadr[x]), int(m.body_jntadr[x]) + int(m.body_jntnum[x]))]
+            kind_name = "connect" if etype == int(mujoco.mjtEq.mjEQ_CONNECT) else "weld"
+            note(joints, f"in a closed loop by {label} (<{kind_name}>)")
     return out
 
 
@@ -89,11 +153,20 @@ def pinocchio_from_mujoco(m: mujoco.MjModel) -> MujocoTree:
     site_ids: dict[str, int] = {}
     used_frames: set[str] = {"universe"}
     used_joints: set[str] = {"universe"}
+    body_names = _names(m, mujoco.mjtObj.mjOBJ_BODY, m.nbody)
+    site_names = _names(m, mujoco.mjtObj.mjOBJ_SITE, m.nsite)
+    frame_names = set(body_names[1:]) | set(site_names)
+    joint_names = set(_names(m, mujoco.mjtObj.mjOBJ_JOINT, m.njnt))
+    #: names that a body and a site share: not a frame an ``ee`` can name
+    shared = (set(body_names[1:]) & set(site_names)) - {""}
     # per MuJoCo body: Pinocchio parent joint, body pose in that joint's frame, body frame id
     jparent = np.zeros(m.nbody, dtype=int)
     pose: list[pin.SE3] = [pin.SE3.Identity()] * m.nbody
     frame_of = np.zeros(m.nbody, dtype=int)
     skipped = np.zeros(m.nbody, dtype=bool)
+    free_of: dict[int, str] = {}  # left-out body -> the free joint above it
+    # each MuJoCo joint's name in the Pinocchio model (or in the file, if left out)
+    pin_joint = [n or f"joint{j}" for j, n in enumerate(_names(m, mujoco.mjtObj.mjOBJ_JOINT, m.njnt))]
     lower: list[float] = []
     upper: list[float] = []
     dof_params: list[tuple[int, int, int]] = []  # (pinocchio idx_v, MuJoCo dof adr, nv)
@@ -106,7 +179,13 @@ def pinocchio_from_mujoco(m: mujoco.MjModel) -> MujocoTree:
             skipped[b] = True
             if not skipped[p]:
                 j = jadr + jtypes.index(_FREE)
-                floating[bname or f"body{b}"] = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}"
+                free_of[b] = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}"
+            else:
+                free_of[b] = free_of[p]
+            for name in [bname] + [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or ""
+                                   for j in range(jadr, jadr + jnum)]:
+                if name:
+                    floating.setdefault(name, free_of[b])
             continue
         jid = int(jparent[p])
         X = pose[p] * _se3(m.body_quat[b], m.body_pos[b])
@@ -114,7 +193,9 @@ def pinocchio_from_mujoco(m: mujoco.MjModel) -> MujocoTree:
         for j in range(jadr, jadr + jnum):
             anchor = np.array(m.jnt_pos[j], dtype=float)
             jm = _joint_model(int(m.jnt_type[j]), np.array(m.jnt_axis[j], dtype=float))
-            jname = _unique(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or "", f"joint{j}", used_joints)
+            jname = _unique(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or "", f"joint{j}", used_joints,
+                            joint_names)
+            pin_joint[j] = jname
             placement = X * pin.SE3(np.eye(3), anchor)
             # MuJoCo moves a joint by qpos - qpos0 (a joint's ``ref``): the
             # Pinocchio joint starts -qpos0 back so that both read the same q
@@ -142,7 +223,7 @@ def pinocchio_from_mujoco(m: mujoco.MjModel) -> MujocoTree:
             X = pin.SE3(np.eye(3), -anchor)
         jparent[b] = jid
         pose[b] = X
-        fname = _unique(bname, f"body{b}", used_frames)
+        fname = _unique(bname, f"body{b}", used_frames, frame_names)
         body_ids[fname] = b
         mass = float(m.body_mass[b])
         if mass > 0.0 and jid != 0:
@@ -154,8 +235,10 @@ def pinocchio_from_mujoco(m: mujoco.MjModel) -> MujocoTree:
     for s in range(m.nsite):
         b = int(m.site_bodyid[s])
         if skipped[b]:
+            if site_names[s]:
+                floating.setdefault(site_names[s], free_of[b])
             continue
-        sname = _unique(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, s) or "", f"site{s}", used_frames)
+        sname = _unique(site_names[s], f"site{s}", used_frames, frame_names)
         placement = pose[b] * _se3(m.site_quat[s], m.site_pos[s])
         model.addFrame(pin.Frame(sname, int(jparent[b]), int(frame_of[b]), placement, pin.FrameType.OP_FRAME))
         site_ids[sname] = s
@@ -168,5 +251,6 @@ def pinocchio_from_mujoco(m: mujoco.MjModel) -> MujocoTree:
             damping[iv:iv + nv] = m.dof_damping[adr:adr + nv]
             friction[iv:iv + nv] = m.dof_frictionloss[adr:adr + nv]
         model.armature, model.damping, model.friction = armature, damping, friction
-    model.gravity = pin.Motion(np.array(m.opt.gravity, dtype=float), np.zeros(3))
-    return MujocoTree(model, joint_qpos, floating, body_ids, site_ids)
+    gravity_off = bool(m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_GRAVITY))
+    model.gravity = pin.Motion(np.zeros(3) if gravity_off else np.array(m.opt.gravity, dtype=float), np.zeros(3))
+    return MujocoTree(model, joint_qpos, floating, body_ids, site_ids, joint_couplings(m, pin_joint), shared)

@@ -9,9 +9,14 @@ position limits (:data:`UNBOUNDED_Q`) and keeps its ``effort``/``velocity``.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 import re
+import sys
+import tempfile
 import xml.etree.ElementTree as ET
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,11 +41,41 @@ class UrdfDescription:
     #: ``<limit velocity>`` and ``<limit effort>`` per movable joint, where positive and finite
     velocity: dict[str, float] = field(default_factory=dict)
     effort: dict[str, float] = field(default_factory=dict)
+    #: joints a ``<mimic>`` couples (the follower and its leader) -> how
+    couplings: dict[str, str] = field(default_factory=dict)
 
 
 def one_line(text: object) -> str:
     """A library's (often multi-line) message as one line."""
     return re.sub(r"\s+", " ", str(text)).strip()
+
+
+class _Captured:
+    text = ""
+
+
+@contextlib.contextmanager
+def _stderr_captured() -> Iterator[_Captured]:
+    """What C++ code prints on file descriptor 2 meanwhile (urdfdom's reasons
+    for refusing a file), kept instead of printed."""
+    out = _Captured()
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+b") as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield out
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            out.text = tmp.read().decode("utf-8", "replace")
+
+
+def urdfdom_errors(printed: str) -> str:
+    """urdfdom's ``Error: ...`` lines as one line, without their source locations."""
+    found = re.findall(r"Error:\s*(.*?)\s*(?:at line \d+ in \S+)?\s*(?=Error:|$)", printed, flags=re.S)
+    return "; ".join(one_line(f) for f in found if f.strip())
 
 
 def _positive(text: str | None) -> float | None:
@@ -69,6 +104,7 @@ def read_urdf(path: Path) -> UrdfDescription:
                               "one); add name=\"...\" to it")
     continuous: list[str] = []
     equal: list[str] = []
+    couplings: dict[str, str] = {}
     velocity: dict[str, float] = {}
     effort: dict[str, float] = {}
     for j in root.iter("joint"):
@@ -77,6 +113,14 @@ def read_urdf(path: Path) -> UrdfDescription:
         name = j.get("name", "")
         limit = j.find("limit")
         if j.get("type") in ("revolute", "prismatic", "continuous") and limit is not None:
+            for key in ("velocity", "effort"):
+                try:
+                    negative = float(limit.get(key, "0")) < 0
+                except ValueError:
+                    negative = False  # urdfdom names what it cannot parse
+                if negative:
+                    raise RobotModelError(f"cannot load '{path}': joint '{name}' has a negative <limit {key}="
+                                          f"\"{limit.get(key)}\">; a limit is a magnitude: fix the element")
             if (v := _positive(limit.get("velocity"))) is not None:
                 velocity[name] = v
             if (e := _positive(limit.get("effort"))) is not None:
@@ -97,20 +141,29 @@ def read_urdf(path: Path) -> UrdfDescription:
                 limit = ET.SubElement(j, "limit", {"effort": "0", "velocity": "0"})
             limit.set("lower", repr(-UNBOUNDED_Q))
             limit.set("upper", repr(UNBOUNDED_Q))
+    for j in root.iter("joint"):
+        mimic = j.find("mimic") if j.get("type") is not None else None
+        if mimic is not None:
+            name, leader = j.get("name", ""), mimic.get("joint", "")
+            how = (f"multiplier {mimic.get('multiplier', '1')}, offset {mimic.get('offset', '0')}, URDF <mimic>")
+            couplings.setdefault(name, f"mimics '{leader}' ({how})")
+            couplings.setdefault(leader, f"is mimicked by '{name}' ({how})")
+    text = ET.tostring(root, encoding="unicode")
     try:
-        if continuous:
-            model = pin.buildModelFromXML(ET.tostring(root, encoding="unicode"))
-        else:
-            model = pin.buildModelFromUrdf(str(path))
-    except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
-        raise RobotModelError(f"cannot load '{path}': Pinocchio cannot read the URDF: {one_line(exc)}") from None
+        with _stderr_captured() as printed:
+            model = pin.buildModelFromXML(text) if continuous else pin.buildModelFromUrdf(str(path))
+    except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError; urdfdom prints why
+        why = urdfdom_errors(printed.text) or one_line(exc)
+        raise RobotModelError(f"cannot load '{path}': Pinocchio cannot read the URDF: {why}") from None
+    if printed.text:  # what urdfdom printed on a file it read: passed on, not lost
+        sys.stderr.write(printed.text)
     for name in continuous + equal:
         if model.existJointName(name):
             iq = model.joints[model.getJointId(name)].idx_q
             lo, hi = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
             lo[iq], hi[iq] = -UNBOUNDED_Q, UNBOUNDED_Q
             model.lowerPositionLimit, model.upperPositionLimit = lo, hi
-    return UrdfDescription(model, tuple(continuous), tuple(equal), velocity, effort)
+    return UrdfDescription(model, tuple(continuous), tuple(equal), velocity, effort, couplings)
 
 
 def mujoco_kinematics_of_urdf(path: Path) -> mujoco.MjModel:
@@ -127,7 +180,10 @@ def mujoco_kinematics_of_urdf(path: Path) -> mujoco.MjModel:
     # check-only model, not the controller's
     mujoco.set_mju_user_warning(lambda _msg: None)
     try:
-        spec = mujoco.MjSpec.from_file(str(path))
+        # MuJoCo picks its reader by the suffix, in lower case only (a .URDF is
+        # not a URDF to it); the text itself is then handed over
+        spec = (mujoco.MjSpec.from_file(str(path)) if path.suffix in (".urdf", ".xml")
+                else mujoco.MjSpec.from_string(path.read_text(encoding="utf-8")))
         spec.compiler.fusestatic = False
         for g in list(spec.geoms):
             spec.delete(g)
