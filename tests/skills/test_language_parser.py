@@ -110,6 +110,22 @@ def test_program_task_params_poses_skills_states() -> None:
     assert [x.name for x in p.poses] == ["appr", "home", "seen"]
 
 
+def test_python_programs_resolve_bare_axes_with_their_task() -> None:
+    """The checks of one axis named twice see through 'z' = 'rel.z' in the Python API too."""
+    both = MoveAlong("rel.z", 0.001) + Compliant("z", mass=1.0, damping=1.0)
+    guard = (Until(time_in_state >= 0.1),)
+    with pytest.raises(ProgramError, match="state 'a': axis 'z' is named twice \\('rel.z' and 'z' are both "
+                                           "'rel.z'.*in one instruction"):
+        Program("p", (State("a", both, guard), Success("done")))
+    assert Program("p", (State("a", both, guard), Success("done")), task="arm")  # then 'z' is 'arm.z'
+    pose = Pose("p", {"z": -0.03, "rel.z": -0.02})
+    with pytest.raises(ProgramError, match="pose 'p': axis 'rel.z' is named twice"):
+        Program("p", (State("a", MoveTo("p")), Success("done")), poses=(pose,))
+    with pytest.raises(ProgramError, match="state 'a': axis 'z' is named twice"):
+        Program("p", (State("a", MoveTo("p") + MoveAlong("z", 0.001)), Success("done")),
+                poses=(Pose("p", {"rel.z": -0.02}),))
+
+
 def test_every_builtin_skill() -> None:
     text = prog(
         instr="""ForceBounded -z [F_min = 0.2 N, F_max = 0.5 N, K_min = 1.3 N/mm, K_max = 1600 N/m,
@@ -240,6 +256,15 @@ ERROR_CASES = [
     (prog(instr="MoveAlong z [1 mm/s] - ⟪Compliant z [M = 1 kg, D = 1 Ns/m]"),
      r"axis 'z' is commanded twice in one instruction \(MoveAlong and Compliant\)"),
     (prog(defs="pose p = { z = 1 mm }", instr="MoveTo p - ⟪MoveAlong z [1 mm/s]"), r"axis 'z' is commanded twice"),
+    # a bare name is the primary task's: 'z' is 'rel.z' (and 'arm.z' after 'task arm')
+    (prog(instr="MoveAlong rel.z [1 mm/s] - ⟪Compliant z [M = 1 kg, D = 1 Ns/m]"),
+     r"axis 'z' is commanded twice in one instruction \(MoveAlong and Compliant\) \('rel.z' and 'z' are both "
+     r"'rel.z': bare axis names are the primary task's\)"),
+    (prog(instr="Stop z - ⟪Stop rel.z"), r"axis 'rel.z' is commanded twice .*'z' and 'rel.z' are both 'rel.z'"),
+    ("task arm\nstate s:\n  Stop z - ⟪Stop arm.z\nsuccess done\n", r"are both 'arm.z'"),
+    (prog(defs="pose p = { z = 1 mm, ⟪rel.z = 2 mm }"), r"pose 'p' gives 'rel.z' twice \('z' and 'rel.z'"),
+    (prog(defs="pose p = { rel.z = 1 mm }", instr="MoveTo p - ⟪MoveAlong z [1 mm/s]"),
+     r"axis 'z' is commanded twice"),
     (prog(instr="MoveAlong ⟪5 mm [1 mm/s]"), r"MoveAlong expects an axis"),
     # arguments and ranges
     (prog(instr="⟪Compliant x [D = 1 Ns/m]"), r"Compliant on linear axes needs M \(kg\) and D \(Ns/m\)"),

@@ -77,6 +77,13 @@ def qualify(axis: str, task: str) -> str:
     return axis if "." in axis else f"{task}.{axis}"
 
 
+def alias_note(first: str, again: str, qualified: str) -> str:
+    """Why two different names are one axis (empty when they are the same name)."""
+    if first == again:
+        return ""
+    return f" ('{first}' and '{again}' are both '{qualified}': bare axis names are the primary task's)"
+
+
 def resolve_axis(axis: str, task: str, controller_axes: Sequence[str], where: str = "") -> int:
     """Index of ``axis`` among the controller's axis names; ConfigError listing them otherwise."""
     name = qualify(axis, task)
@@ -91,6 +98,6 @@ def resolve_axis(axis: str, task: str, controller_axes: Sequence[str], where: st
 
 
 __all__ = [
-    "ANGULAR", "COMPONENTS", "LINEAR", "WRENCH_NAMES", "WRENCH_OF", "axis_problem", "check_axis", "component",
-    "is_angular", "normalize_axes", "qualify", "resolve_axis", "sort_key",
+    "ANGULAR", "COMPONENTS", "LINEAR", "WRENCH_NAMES", "WRENCH_OF", "alias_note", "axis_problem", "check_axis",
+    "component", "is_angular", "normalize_axes", "qualify", "resolve_axis", "sort_key",
 ]

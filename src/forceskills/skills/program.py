@@ -31,7 +31,7 @@ from typing import Any as AnyType
 from typing import Iterable, Mapping, Sequence
 
 from forceskills.errors import ConfigError
-from forceskills.skills.axes import axis_problem, is_angular, sort_key
+from forceskills.skills.axes import alias_note, axis_problem, is_angular, qualify, sort_key
 from forceskills.skills.diagnostics import Diagnostic, ProgramError
 from forceskills.skills.guards import Comparator, Compare, Condition, time_in_state
 from forceskills.skills.units import Dimension, format_si, implausible
@@ -357,6 +357,17 @@ class Program:
             for part in s.skill.parts():
                 if isinstance(part, MoveTo) and part.pose not in pose_names:
                     out.append(f"state '{s.name}': MoveTo an undefined pose '{part.pose}'")
+        for p in self.poses:
+            out += [f"pose '{p.name}': {m}" for m in _named_twice([a for a, _ in (p.values or ())], self.task)]
+        for s in self.states:
+            if s.skill is None:
+                continue
+            named: list[str] = []
+            for part in s.skill.parts():
+                named += part.axes_named
+                if isinstance(part, MoveTo) and part.pose in pose_names:
+                    named += [a for a, _ in (self.pose(part.pose).values or ())]
+            out += [f"state '{s.name}': {m} in one instruction" for m in _named_twice(named, self.task)]
         out += [m for _, m in structure_problems([state_info(s) for s in self.states])]
         return out
 
@@ -402,6 +413,19 @@ class Program:
                 row.update(_part_modes(part, self))
             rows.append(row)
         return rows
+
+
+def _named_twice(names: Sequence[str], task: str) -> list[str]:
+    """One message per axis named again, bare and qualified names resolved with ``task``."""
+    seen: dict[str, str] = {}
+    out = []
+    for a in names:
+        key = qualify(a, task)
+        if key in seen:
+            out.append(f"axis '{a}' is named twice{alias_note(seen[key], a, key)}")
+        else:
+            seen[key] = a
+    return out
 
 
 def _part_modes(part: Skill, program: Program) -> dict[str, str]:

@@ -27,7 +27,7 @@ from typing import Any
 from lark import Token, Tree
 
 from forceskills.errors import ConfigError
-from forceskills.skills.axes import axis_problem
+from forceskills.skills.axes import alias_note, axis_problem, qualify
 from forceskills.skills.checker.declarations import Declarations, Resolution
 from forceskills.skills.checker.limits import paced
 from forceskills.skills.checker.poses import Poses
@@ -98,7 +98,7 @@ class SkillCalls:
     def instruction(self, tree: Tree, f: str) -> Skill | None:
         parts: list[Skill] = []
         ok = True
-        owners: dict[str, str] = {}
+        owners: dict[str, tuple[str, str]] = {}
         for ptree in tree.children:
             sk = self.part(ptree, f)
             if sk is None:
@@ -112,11 +112,13 @@ class SkillCalls:
                     if pose is not None:
                         axes += [a for a, _ in (pose.values or ())]
                 for a in axes:
-                    if a in owners:
+                    key = qualify(a, self.decls.primary_task)
+                    if key in owners:
+                        first, named = owners[key]
                         self.report.error(ploc, f"axis '{a}' is commanded twice in one instruction "
-                                          f"({owners[a]} and {type(p).__name__})")
+                                          f"({first} and {type(p).__name__}){alias_note(named, a, key)}")
                         ok = False
-                    owners[a] = type(p).__name__
+                    owners[key] = (type(p).__name__, a)
             parts.extend(sk.parts())
         if not ok:
             return None

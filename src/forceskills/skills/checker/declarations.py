@@ -89,6 +89,11 @@ class Declarations:
         self.task: tuple[str, Loc] | None = None
         self.state_trees: list[tuple[str, Tree]] = []
 
+    @property
+    def primary_task(self) -> str:
+        """The task bare axis names belong to (``task NAME``, default ``rel``)."""
+        return self.task[0] if self.task else "rel"
+
     def is_broken(self, kind: str, name: str) -> bool:
         """True when a broken declaration may have declared ``name`` (do not report its use)."""
         return (kind, name) in self.broken or (kind, "*") in self.broken

@@ -97,7 +97,7 @@ class Checker:
         if self.report.errors:
             return None
         name = decls.program_name[0] if decls.program_name else _stem(self.file)
-        task = decls.task[0] if decls.task else "rel"
+        task = decls.primary_task
         used = [decls.poses[n].pose for n in sorted(set(calls.used_poses))]
         try:
             return Program(name, tuple(states), tuple(p for p in used if p is not None), task)

@@ -10,7 +10,7 @@ API applies too).
 from __future__ import annotations
 
 from forceskills.errors import ConfigError
-from forceskills.skills.axes import axis_problem, is_angular
+from forceskills.skills.axes import alias_note, axis_problem, is_angular, qualify
 from forceskills.skills.checker.declarations import Declarations
 from forceskills.skills.checker.limits import paced
 from forceskills.skills.checker.quantities import Quantities
@@ -40,7 +40,7 @@ class Poses:
         values_tree = pd.tree.children[1] if len(pd.tree.children) > 1 else None
         values: list[tuple[str, float]] = []
         ok = True
-        seen: dict[str, Loc] = {}
+        seen: dict[str, tuple[Loc, str]] = {}
         for entry in values_tree.children if values_tree is not None else ():
             if entry is None:
                 continue
@@ -52,11 +52,12 @@ class Poses:
                 self.report.error(aloc, prob)
                 ok = False
                 continue
-            if axis in seen:
-                self.report.error(aloc, f"pose '{name}' gives '{axis}' twice")
+            key = qualify(axis, self.decls.primary_task)
+            if key in seen:
+                self.report.error(aloc, f"pose '{name}' gives '{axis}' twice{alias_note(seen[key][1], axis, key)}")
                 ok = False
                 continue
-            seen[axis] = aloc
+            seen[key] = (aloc, axis)
             dim = Dimension.ANGLE if is_angular(axis) else Dimension.LENGTH
             v = self.q.value(vtree, f, dim, f"pose '{name}' component '{axis}'")
             if v is not None and (why := pose_value_problem(name, axis, v)):
