@@ -147,6 +147,33 @@ def test_a_report_name_the_system_refuses_fails_before_the_run(tmp_path: Path,
     assert err.count("\n") == 1 and list(tmp_path.iterdir()) == []
 
 
+def test_a_bad_program_fails_before_any_trial(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Before, every trial ran and failed with the same error, and the campaign exited 0."""
+    bad = tmp_path / "bad.task"
+    bad.write_text("state a:\n    MoveAlong z [10]\n    until time >= 1 s\nsuccess done\n")
+    good = Path(__file__).resolve().parents[2] / "examples" / "plunger_insertion.task"
+    report = tmp_path / "c.json"
+    cases = [
+        (["--set", f"program={tmp_path / 'missing.task'}"], "every trial: program: no such file"),
+        (["--set", f"program={tmp_path}"], "is not a regular file"),
+        (["--grid", f"program={good},{bad}"], f"cell 1 (program={bad}): {bad}:2:18: missing unit"),
+    ]
+    for args, needle in cases:
+        assert main(["campaign", "peg-in-hole", *args, "--workers", "1", "--report", str(report)]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("forceskills: error: ") and needle in err and err.count("\n") == 1, err
+        assert not report.exists()
+    spec = parse_campaign("peg-in-hole", [f"program={good},{bad}"], trials=2)
+    with pytest.raises(ConfigError, match="cell 1 .*missing unit"):
+        run_campaign(spec, report_path=report)
+    assert not report.exists()
+
+
+def test_an_empty_grid_value_is_refused() -> None:
+    with pytest.raises(ConfigError, match="--grid x_offset_mm: an empty value in '1,,2'"):
+        parse_campaign("peg-in-hole", ["x_offset_mm=1,,2"])
+
+
 def test_unknown_key_lists_the_valid_keys(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["campaign", "force-bound", "--grid", "stiffnes=1"]) == 2
     err = capsys.readouterr().err

@@ -71,6 +71,15 @@ def _program_path(name: str, p: dict[str, Any]) -> Path:
     return path
 
 
+def _check_program(name: str) -> Callable[[dict[str, Any]], None]:
+    """The check of a run's program before anything is built: the file, its text, the overrides."""
+    def check(p: dict[str, Any]) -> None:
+        from forceskills.skills.language import load_program
+
+        load_program(_program_path(name, p), _overrides(name, p))
+    return check
+
+
 def _overrides(name: str, p: dict[str, Any]) -> dict[str, float]:
     """Scenario keys that set program parameters (SI). On a peg cell (the Panda, any arm from its
     file, franky-sim or a Franka), the shipped insertion's depths are the peg's (its rel.z is 0 at the rim, the
@@ -660,6 +669,7 @@ register(Scenario(
                      "egm-direct: docs/egm.md)", str),) + _ARM + driver_params("peg-in-hole"),
     lambda p, o: _run("peg-in-hole", p, o),
     renders=True,
+    check=_check_program("peg-in-hole"),
 ))
 #: the paper switches to the rotation at F_z^thr,up = F_max = 0.5 N: on the
 #: boundary of the invariant set, so the estimate's lag puts the true force
@@ -675,6 +685,7 @@ register(Scenario(
     + driver_params("cap-rotation"),
     lambda p, o: _run("cap-rotation", p, o),
     renders=True,
+    check=_check_program("cap-rotation"),
 ))
 register(Scenario(
     "pipette",
@@ -683,4 +694,5 @@ register(Scenario(
     + driver_params("pipette"),
     lambda p, o: _run("pipette", p, o),
     renders=True,
+    check=_check_program("pipette"),
 ))

@@ -121,6 +121,9 @@ class Scenario:
     run: RunFn
     #: whether the scenario renders (--video, --viewer)
     renders: bool = False
+    #: what a run checks of its full parameters before anything is built (its program file and
+    #: text), raising ConfigError; a campaign calls it for every cell before the first trial
+    check: Callable[[dict[str, Any]], None] | None = None
 
     def param(self, key: str) -> Param:
         for p in self.params:

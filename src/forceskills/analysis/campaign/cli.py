@@ -14,7 +14,7 @@ from forceskills.analysis.campaign.ray_pool import import_ray
 from forceskills.analysis.campaign.report import check_resume, load_report
 from forceskills.analysis.campaign.run import check_trial_timeout, run_campaign
 from forceskills.analysis.campaign.runner import DEFAULT_TRIAL_TIMEOUT_S
-from forceskills.analysis.campaign.spec import CampaignSpec, Seeding, parse_campaign
+from forceskills.analysis.campaign.spec import CampaignSpec, Seeding, check_cells, parse_campaign
 from forceskills.analysis.campaign.table import DEFAULT_TARGET, format_table
 from forceskills.errors import ConfigError
 
@@ -83,6 +83,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         check_resume(spec, resume)  # fail before anything runs
     report_path = Path(args.report or args.resume or f"campaign-{spec.scenario}.json")
     check_report_path(report_path, "--report", None if args.report else "--resume" if args.resume else None)
+    check_cells(spec, spec.expand())  # the programs, before the first line of the campaign
     n = len(spec.cells()) * spec.trials
     if spec.trials > 1 and not spec.random and "seed" not in {p.key for p in _params(spec.scenario)}:
         print(f"note: scenario '{spec.scenario}' has no seed key: the {spec.trials} trials of a cell are repeats",

@@ -15,7 +15,7 @@ from forceskills.analysis.campaign.progress import Progress
 from forceskills.analysis.campaign.ray_pool import RayPool
 from forceskills.analysis.campaign.report import build_report, check_resume, now_iso
 from forceskills.analysis.campaign.runner import DEFAULT_TRIAL_TIMEOUT_S, InlineRunner, TrialRunner
-from forceskills.analysis.campaign.spec import CampaignSpec
+from forceskills.analysis.campaign.spec import CampaignSpec, check_cells
 from forceskills.errors import ConfigError
 from forceskills.output_paths import check_writable
 
@@ -79,6 +79,7 @@ def run_campaign(spec: CampaignSpec, *, backend: str = "local", workers: int | N
     if path is not None:
         check_writable("--report", path)
     all_trials = spec.expand()
+    check_cells(spec, all_trials)
     done: list[dict[str, Any]] = check_resume(spec, resume) if resume is not None else []
     done_keys = {(int(t["cell"]), int(t["trial"])) for t in done}
     todo = deque(s for s in all_trials if (s.cell, s.trial) not in done_keys)

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from forceskills.errors import ConfigError
+from forceskills.errors import ConfigError, ForceSkillsError
 
 
 class Seeding(str, enum.Enum):
@@ -147,6 +147,29 @@ class CampaignSpec:
         return out
 
 
+def check_cells(spec: CampaignSpec, trials: Sequence[TrialSpec]) -> None:
+    """What a run checks before it starts (the scenario's ``check``: its program
+    file and text) on the first trial of every cell, before any trial runs: a
+    bad program is a one-line ConfigError naming the cell, not a campaign of
+    failed trials."""
+    from forceskills.scenarios.registry import get_scenario
+
+    sc = get_scenario(spec.scenario)
+    if sc.check is None:
+        return
+    checked: set[int] = set()
+    for t in trials:
+        if t.cell in checked:
+            continue
+        checked.add(t.cell)
+        try:
+            sc.check({**sc.defaults(), **t.params})
+        except ForceSkillsError as exc:
+            cell = spec.cells()[t.cell] if spec.grid else {}
+            where = f"cell {t.cell} ({', '.join(f'{k}={v}' for k, v in cell.items())})" if cell else "every trial"
+            raise ConfigError(f"{where}: {exc}") from None
+
+
 def _split_key(item: str, option: str) -> tuple[str, str]:
     if "=" not in item:
         raise ConfigError(f"{option} expects KEY=..., got '{item}'")
@@ -191,9 +214,12 @@ def parse_campaign(scenario: str, grid: Sequence[str] = (), random: Sequence[str
         key, text = _split_key(item, "--grid")
         claim(key, "--grid")
         p = sc.param(key)
-        values = [p.parse(v.strip()) for v in text.split(",") if v.strip() != ""]
-        if not values:
+        texts = [v.strip() for v in text.split(",")]
+        if not any(texts):
             raise ConfigError(f"--grid {key}: no values")
+        if not all(texts):
+            raise ConfigError(f"--grid {key}: an empty value in '{text}'")
+        values = [p.parse(v) for v in texts]
         if len(set(map(repr, values))) != len(values):
             raise ConfigError(f"--grid {key}: repeated value")
         g[key] = values
