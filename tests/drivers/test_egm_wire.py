@@ -322,3 +322,26 @@ def test_bad_fake_settings_are_one_line_errors(capsys) -> None:
     assert cli.main(["--duration", "-1", "--ports", "1", "2"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("egm-fake: error:") and "\n" not in err
+
+
+@pytest.mark.parametrize(("args", "needle"), [
+    (["--ports", "70000", "1"], "the left arm's port must be in [1, 65535], got 70000"),
+    (["--ports", "6511", "6511"], "the right arm's port and the left arm's port are both 6511"),
+    (["--torque-port", "6512"], "the torque port and the right arm's port are both 6512"),
+    (["--torque-port", "70000"], "the torque port must be in [1, 65535]"),
+    (["--side-port", "-1"], "the side-channel port must be in [0, 65535], got -1"),
+    (["--host", "no-such-host.invalid"], "cannot use the host 'no-such-host.invalid'"),
+    (["--ticks", "0"], "ticks must be at least 1, got 0"),
+    (["--nan-feedback", "-5"], "nan_feedback ticks must be >= 0"),
+    (["--q0", *["0"] * 13, "nan"], "--q0 must be finite"),
+    (["--stats", "stats.txt"], "--stats: '.txt' is not a known extension"),
+    (["--stats", "/no/such/dir/stats.json"], "--stats: directory '/no/such/dir' does not exist"),
+])
+def test_bad_fake_arguments_are_refused_before_a_socket_opens(args: list[str], needle: str, capsys) -> None:
+    """Before, each of these was a traceback (OverflowError, gaierror, FileNotFoundError after the run) or a
+    silent exit 0 (--ticks 0, the same port for both arms)."""
+    from forceskills.drivers.abb_egm import cli
+
+    assert cli.main(["--ticks", "3", *args, "--clock", "lockstep", "--lockstep-timeout", "0.01"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("egm-fake: error: ") and needle in err and err.count("\n") == 1, err

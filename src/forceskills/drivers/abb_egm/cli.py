@@ -87,7 +87,14 @@ def build(args: argparse.Namespace):
     import numpy as np
 
     from forceskills.drivers.abb_egm.fake import FakeConfig, FakeYuMi, FaultPlan, KinematicYuMi
+    from forceskills.output_paths import check_path
 
+    if args.stats:
+        check_path("--stats", args.stats, (".json",))
+    if args.truth:
+        check_path("--truth", args.truth, (".npz",))
+    if args.q0 is not None and not all(math.isfinite(v) for v in args.q0):
+        raise ConfigError(f"--q0 must be finite, got {args.q0}")
     loss_pc = args.loss if args.loss_to_pc is None else args.loss_to_pc
     loss_robot = args.loss if args.loss_to_robot is None else args.loss_to_robot
     faults = FaultPlan(seed=args.seed, loss_to_pc=loss_pc, loss_to_robot=loss_robot, outages=tuple(args.outage),
@@ -159,8 +166,11 @@ def _cmd(args: argparse.Namespace) -> int:
         if callable(close):
             close()
         if args.stats:
-            with open(args.stats, "w", encoding="utf-8") as fh:
-                json.dump(stats, fh, indent=1)
+            try:
+                with open(args.stats, "w", encoding="utf-8") as fh:
+                    json.dump(stats, fh, indent=1)
+            except OSError as exc:  # checked before the run; the disk may still be full
+                raise ConfigError(f"--stats: cannot write '{args.stats}': {exc.strerror or exc}") from None
     return 0
 
 

@@ -101,6 +101,22 @@ class FakeConfig:
                 raise ConfigError(f"egm-fake {name} must be positive, got {v}")
         if self.lag_ticks < 0:
             raise ConfigError("egm-fake lag_ticks must be >= 0")
+        if self.ticks is not None and self.ticks < 1:
+            raise ConfigError(f"egm-fake ticks must be at least 1, got {self.ticks}")
+        named = [("the left arm's port", self.pc_ports[0], 1), ("the right arm's port", self.pc_ports[1], 1),
+                 ("the torque port", self.torque_port, 1), ("the side-channel port", self.side_port, 0)]
+        for what, port, lo in named:
+            if port is not None and not lo <= int(port) <= 65535:
+                raise ConfigError(f"egm-fake: {what} must be in [{lo}, 65535], got {port}")
+        taken = [(w, p) for w, p, _ in named[:3] if p is not None]
+        for i, (what, port) in enumerate(taken):
+            for other, port2 in taken[:i]:
+                if port == port2:
+                    raise ConfigError(f"egm-fake: {what} and {other} are both {port}: each stream needs its own")
+        try:
+            socket.getaddrinfo(self.host, None, socket.AF_INET, socket.SOCK_DGRAM)
+        except (socket.gaierror, UnicodeError) as exc:
+            raise ConfigError(f"egm-fake: cannot use the host '{self.host}': {exc}") from None
 
 
 @dataclass

@@ -71,6 +71,9 @@ class FaultPlan:
         self.restarts = _spans(self.restarts)
         self.nan_feedback = tuple(int(t) for t in self.nan_feedback)
         self.garbage = tuple(int(t) for t in self.garbage)
+        for name in ("nan_feedback", "garbage"):
+            if any(t < 0 for t in getattr(self, name)):
+                raise ConfigError(f"{name} ticks must be >= 0, got {getattr(self, name)}")
         self._rng = np.random.default_rng(self.seed)
 
     @staticmethod
