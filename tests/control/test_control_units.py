@@ -276,7 +276,7 @@ def test_conflicting_bounds_let_the_upper_one_win() -> None:
 @pytest.mark.parametrize(
     "kwargs",
     [dict(f_min=0.5, f_max=0.2), dict(k_min=0.0), dict(k_min=2000.0), dict(direction=2), dict(gamma=0.0),
-     dict(noise=0.2), dict(soft=-1.0)],
+     dict(noise=0.2), dict(soft=-1.0), dict(soft=1.0e7)],
 )
 def test_force_bound_validation(kwargs: dict) -> None:
     base = dict(f_min=0.2, f_max=0.5, k_min=1300.0, k_max=1600.0)

@@ -8,6 +8,7 @@ MuJoCo and are used for the assertions only.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -263,3 +264,15 @@ def test_fastened_needs_the_pins_in_the_legs(turn: float, height: float, locked:
     assert lock is not None and lock["cap_locked"] is locked
     assert lock["cap_tilt_deg"] == pytest.approx(4.0)
     assert lock["cap_height_mm"] == pytest.approx(height)
+
+
+def test_the_largest_slack_weight_solves_every_cycle(tmp_path: Path) -> None:
+    """ρ = MAX_SLACK_WEIGHT, in contact on the peg cell, for 0.3 s: no failed cycle. At 1e8 DAQP failed 11 of
+    these 75 cycles and at 1e9 69 (docs/controller.md, "Soft bounds"), which the language had allowed."""
+    from forceskills.control.commands import MAX_SLACK_WEIGHT
+
+    program = tmp_path / "soft.task"
+    program.write_text("state a:\n ForceBounded +z [F_min = 0 N, F_max = 0.3 N, K_min = 1300 N/m, K_max = 1600 N/m, "
+                       f"soft = {MAX_SLACK_WEIGHT:g}]\n until time >= 0.3 s\nsuccess done\n")
+    rep = run_scenario("peg-in-hole", {"program": str(program)})
+    assert rep["controller"]["cycles"] == 75 and rep["controller"]["qp_failures"] == 0, rep["controller"]

@@ -89,8 +89,16 @@ class ForceBound:
                 f"force band [{self.f_min}, {self.f_max}] N is narrower than the uncertainty "
                 f"2*(noise + model error) = {2 * (self.noise + self.model_error[0]):.3g} N"
             )
-        if self.soft is not None and not self.soft > 0:
-            raise ConfigError(f"slack weight rho must be positive, got {self.soft}")
+        if self.soft is not None and not 0 < self.soft <= MAX_SLACK_WEIGHT:
+            raise ConfigError(f"slack weight rho must be in (0, {MAX_SLACK_WEIGHT:g}], got {self.soft}: above, the "
+                              "stage-1 QP is too ill-conditioned to solve in a cycle (a hard bound: no soft)")
+
+
+#: the largest slack weight rho of (38): the stage-1 Hessian's condition grows with rho. On the
+#: peg-in-hole cell (docs/controller.md, "Soft bounds") DAQP solved every cycle up to 1e7, with the
+#: cycle's p99 at 2.9 ms for 1e6 and 4.6 ms for 1e7 (over the 4 ms period); at 1e8 it failed 11
+#: cycles of 75 (iteration limit), at 1e9 69
+MAX_SLACK_WEIGHT = 1.0e6
 
 
 @dataclass(frozen=True)

@@ -95,6 +95,8 @@ class ParamSpec:
     zero_hint: str = ""
     #: the value must be a whole number (a priority level)
     integer: bool = False
+    #: why the bounds are what they are, for a value outside them (instead of "a unit slip?")
+    range_hint: str = ""
     #: the Python field (filled in from the dataclass)
     field: str = ""
 
@@ -130,17 +132,20 @@ class ParamSpec:
             hint = f" ({self.zero_hint})" if self.zero_hint else ""
             return f"out of range: {what} must not be zero{hint}"
         why = implausible(v, self.dimension_on(kind), self.rule.excludes_zero, self.plausible(kind))
+        if why is not None and self.range_hint:
+            lo, hi = self.plausible(kind)
+            return f"out of range: {what} must be in [{lo:g}, {hi:g}] ({self.range_hint}), got {v:g}"
         return None if why is None else f"out of range: {what} {why}"
 
 
 def param(key: str, dimension: Dimension | tuple[Dimension, Dimension], rule: ValueRule, doc: str, *,
           default: Any = dataclasses.MISSING, applies: AxisKind | None = None,
           bounds: tuple[float, float] | None = None, positional: bool = False, default_doc: str = "",
-          zero_hint: str = "", integer: bool = False) -> Any:
+          zero_hint: str = "", integer: bool = False, range_hint: str = "") -> Any:
     """A dataclass field that is a skill parameter; without ``default`` it is required."""
     required = default is dataclasses.MISSING
     spec = ParamSpec(key, dimension, rule, doc, required, None if required else default, applies, bounds,
-                     positional, default_doc, zero_hint, integer)
+                     positional, default_doc, zero_hint, integer, range_hint)
     if required:
         return dataclasses.field(metadata={_SPEC: spec})
     return dataclasses.field(default=default, metadata={_SPEC: spec})

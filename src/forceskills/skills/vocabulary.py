@@ -43,6 +43,7 @@ from typing import TYPE_CHECKING, Any, Callable, ClassVar, Protocol, Sequence
 from forceskills.control.commands import (
     DEFAULT_ANGULAR_LIMITS,
     DEFAULT_LINEAR_LIMITS,
+    MAX_SLACK_WEIGHT,
     Admittance,
     AxisCommand,
     ForceBound,
@@ -538,7 +539,8 @@ class ForceBounded(_Limited, _Compliance):
     noise: float = param("noise", (D.FORCE, D.TORQUE), ValueRule.NONNEGATIVE,
                          "half-width of the measurement noise box (18)", default=0.0)
     soft: float | None = param("soft", D.NUMBER, ValueRule.POSITIVE, "slack weight rho of (38-39)",
-                               default=None, default_doc="a hard bound")
+                               default=None, default_doc="a hard bound", bounds=(1e-6, MAX_SLACK_WEIGHT),
+                               range_hint="above, the stage-1 QP is too ill-conditioned to solve in a cycle")
 
     def __post_init__(self) -> None:
         check_axis(self.axis)
