@@ -266,6 +266,15 @@ ERROR_CASES = [
     (prog(defs="pose p = { rel.z = 1 mm }", instr="MoveTo p - ⟪MoveAlong z [1 mm/s]"),
      r"axis 'z' is commanded twice"),
     (prog(instr="MoveAlong ⟪5 mm [1 mm/s]"), r"MoveAlong expects an axis"),
+    # reserved words name nothing (before, each of these checked ok)
+    ("state ⟪success:\n  Wait 1 s\nsuccess done\n", r"^'success' is a reserved word: it cannot name a state$"),
+    ("skill ⟪timeout = Wait 1 s\nstate a:\n  Wait 1 s - timeout\nsuccess done\n",
+     r"^'timeout' is a reserved word: it cannot name a skill$"),
+    (prog(defs="params ⟪and { x = 1 s }"), r"'and' is a reserved word: it cannot name a parameter block"),
+    (prog(defs="params p { ⟪for = 1 s }"), r"'for' is a reserved word: it cannot name a parameter"),
+    (prog(defs="pose ⟪default = { z = 1 mm }"), r"'default' is a reserved word: it cannot name a pose"),
+    ("program ⟪state\nstate a:\n  Wait 1 s\nsuccess done\n", r"'state' is a reserved word: it cannot name a program"),
+    ("task ⟪for\nstate a:\n  Wait 1 s\nsuccess done\n", r"'for' is a reserved word: it cannot name a task"),
     # arguments and ranges
     (prog(instr="⟪Compliant x [D = 1 Ns/m]"), r"Compliant on linear axes needs M \(kg\) and D \(Ns/m\)"),
     (prog(instr="⟪Compliant psi [M = 1 kg, D = 1 Ns/m]"), r"Compliant on angular axes needs M_rot"),
@@ -399,6 +408,16 @@ success ok
     # a broken state declaration does not make others unreachable or undefined
     assert not any("unreachable" in d.message for d in errs)
     assert [d.line for d in errs] == sorted(d.line for d in errs)
+
+
+def test_a_reserved_name_is_one_error_not_a_cascade(tmp_path: Path) -> None:
+    path = tmp_path / "kw.task"
+    path.write_text("skill timeout = Wait 1 s\nparams p { for = 1 s }\nstate a:\n  Wait p.for - timeout\n"
+                    "  timeout 2 s goto done\nsuccess done\n")
+    assert [f"{d.line}:{d.col}: {d.message}" for d in check_file(path)] == [
+        "1:7: 'timeout' is a reserved word: it cannot name a skill",
+        "2:12: 'for' is a reserved word: it cannot name a parameter",
+    ]
 
 
 def test_broken_declaration_suppresses_cascades() -> None:

@@ -23,6 +23,7 @@ from forceskills.skills.checker.limits import Budget, paced
 from forceskills.skills.checker.reporting import Loc, Reporter, at, loc_of
 from forceskills.skills.checker.sources import IncludeRefused, Includes
 from forceskills.skills.diagnostics import Diagnostic
+from forceskills.skills.grammar import KEYWORDS
 from forceskills.skills.program import Pose
 from forceskills.skills.syntax import ParsedFile, parse_text
 from forceskills.skills.units import Dimension
@@ -72,6 +73,14 @@ class PoseDef:
 _ANY_DEFINITION = (("params", "*"), ("pose", "*"), ("skill", "*"))
 
 
+def reserved(report: Reporter, loc: Loc, name: str, what: str) -> bool:
+    """True (and an error at ``loc``) when ``name`` is one of the language's reserved words."""
+    if name in KEYWORDS:
+        report.error(loc, f"'{name}' is a reserved word: it cannot name a {what}")
+        return True
+    return False
+
+
 class Declarations:
     """Every declaration of one program, with the main file's states in order."""
 
@@ -99,9 +108,14 @@ class Declarations:
         return (kind, name) in self.broken or (kind, "*") in self.broken
 
     def plain_name(self, tok: Any, file: str, what: str) -> bool:
+        """A name without dots that is not a reserved word (else an error at ``tok``)."""
         name = str(tok)
         if "." in name:
             self.report.error(loc_of(tok, file), f"{what} names cannot contain '.', got '{name}'")
+            return False
+        if reserved(self.report, loc_of(tok, file), name, what):
+            # its uses are not reported again (as an unknown skill, pose, ...)
+            self.broken.add(({"parameter block": "params"}.get(what, what), name))
             return False
         return True
 
@@ -196,6 +210,7 @@ class Declarations:
             if "." in str(key_tok):
                 self.report.error(kl, f"parameter names cannot contain '.', got '{key_tok}'")
                 continue
+            reserved(self.report, kl, str(key_tok), "parameter")  # reported; kept, so its uses are not errors too
             full = f"{block}.{key_tok}"
             if full in self.params:
                 self.report.error(kl, f"duplicate parameter '{full}' (first at {at(self.params[full].loc)})")

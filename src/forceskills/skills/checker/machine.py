@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from forceskills.errors import ConfigError
 from forceskills.skills.checker.calls import SkillCalls
-from forceskills.skills.checker.declarations import Declarations
+from forceskills.skills.checker.declarations import Declarations, reserved
 from forceskills.skills.checker.limits import paced
 from forceskills.skills.checker.reporting import Loc, Reporter, loc_of
 from forceskills.skills.checker.transitions import Transitions
@@ -51,6 +51,7 @@ class StateMachine:
             if "." in name:
                 self.report.error(loc, f"state names cannot contain '.', got '{name}'")
                 name = name.replace(".", "_")
+            reserved(self.report, loc, name, "state")
             if item.data in ("success_state", "failure_state"):
                 kind = StateKind.SUCCESS if item.data == "success_state" else StateKind.FAILURE
                 infos.append(StateInfo(name, kind, loc, [], False, True))
