@@ -126,6 +126,16 @@ def test_python_programs_resolve_bare_axes_with_their_task() -> None:
                 poses=(Pose("p", {"rel.z": -0.02}),))
 
 
+def test_wait_takes_its_duration_by_key_too() -> None:
+    """The parameter table says the duration "may be written without its key": with its key it was refused."""
+    for form in ("Wait 0.5 s", "Wait [0.5 s]", "Wait [duration = 0.5 s]", "Wait [duration = 500 ms]"):
+        p = parse_program(f"state a:\n  {form}\nsuccess done\n", "w.task")
+        assert p.states[0].skill == Wait(0.5), form
+    for form in ("Wait 1 s [duration = 0.5 s]", "Wait [duration = 0.5 s, duration = 1 s]"):
+        with pytest.raises(ProgramError, match="Wait takes one duration"):
+            parse_program(f"state a:\n  {form}\nsuccess done\n", "w.task")
+
+
 def test_every_builtin_skill() -> None:
     text = prog(
         instr="""ForceBounded -z [F_min = 0.2 N, F_max = 0.5 N, K_min = 1.3 N/mm, K_max = 1600 N/m,

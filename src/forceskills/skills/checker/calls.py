@@ -171,12 +171,14 @@ class SkillCalls:
         got: _Operands | None
         if form is OperandForm.GRIPPER:
             return self._gripper(cls, name, loc, operands, args, positional, f)
-        if form is OperandForm.DURATION:  # ``Wait 0.5 s`` or ``Wait [0.5 s]``: the positional parameter
-            if args:
-                self.report.error(args[0].key_loc, f"{name} takes only a duration, e.g. {cls.EXAMPLE}")
+        if form is OperandForm.DURATION:  # ``Wait 0.5 s``, ``Wait [0.5 s]`` or ``Wait [duration = 0.5 s]``
+            keys = {k for k, sp in cls.parameters(None).items() if sp.positional}
+            other = [a for a in args if a.key not in keys]
+            if other:
+                self.report.error(other[0].key_loc, f"{name} takes only a duration, e.g. {cls.EXAMPLE}")
                 return None
             positional = operands + positional
-            if len(positional) != 1:
+            if len(positional) + len(args) != 1:
                 self.report.error(loc, f"{name} takes one duration, e.g. {cls.EXAMPLE}")
                 return None
             got = _Operands()
