@@ -386,7 +386,15 @@ def test_cli_bad_input(argv: list[str], needle: str, capsys: pytest.CaptureFixtu
     assert err.startswith("forceskills: error:") and needle in err
 
 
-def test_cli_unwritable_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    bad = tmp_path / "no" / "such" / "dir" / "r.json"
+@pytest.mark.parametrize(("name", "needle"), [
+    ("no/such/dir/r.json", "--report: directory"),
+    ("r.txt", "--report: '.txt' is not a known extension"),
+    (".", "is a directory, not a file"),
+])
+def test_cli_unwritable_report(name: str, needle: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Refused before the work: before, the table was printed and then the report failed (or a .txt took JSON)."""
+    bad = tmp_path / name
     assert main(["tune-admittance", "--stiffness", "1450", "--ts", "0.004", "--report", str(bad)]) == 2
-    assert "cannot write the report" in capsys.readouterr().err
+    out, err = capsys.readouterr()
+    assert out == "" and err.startswith("forceskills: error: ") and needle in err and err.count("\n") == 1, err
+    assert not (tmp_path / "r.txt").exists()

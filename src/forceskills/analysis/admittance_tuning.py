@@ -445,6 +445,10 @@ def format_report(
 def _cmd_tune_admittance(args: argparse.Namespace) -> int:
     if (args.mass is None) != (args.damping is None):
         raise ConfigError("--mass and --damping go together: give both or neither")
+    if args.report:
+        from forceskills.output_paths import check_path
+
+        check_path("--report", args.report, (".json",))  # before the work and the table
     report = tune_report(args.stiffness, args.ts, args.env_damping, args.mass, args.damping)
     print(format_report(report, args.stiffness, args.ts, args.env_damping, args.mass, args.damping))
     if args.report:
