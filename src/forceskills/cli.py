@@ -42,6 +42,8 @@ def _cmd_robots(args: argparse.Namespace) -> int:
         if "=" not in item:
             raise ConfigError(f"--set expects KEY=VALUE, got {item!r}")
         key, _, value = item.partition("=")
+        if key.strip() in settings:  # the last one would win, silently
+            raise ConfigError(f"--set {key.strip()} given twice")
         settings[key.strip()] = value
     if settings and not args.robot:
         raise ConfigError("--set applies to one robot: name it (forceskills robots NAME_OR_PATH --set ...)")

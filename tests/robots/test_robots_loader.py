@@ -488,6 +488,7 @@ def test_cli_loads_a_file_with_settings(tmp_path: Path, capsys: pytest.CaptureFi
         (["robots", "--set", "ee=tip"], "--set applies to one robot"),
         (["robots", str(path), "--set", "ee"], "--set expects KEY=VALUE"),
         (["robots", str(path), "--set", "ee=nope"], "no frame 'nope'"),
+        (["robots", str(path), "--set", "v_scale=0.5", "--set", "v_scale=0.9"], "--set v_scale given twice"),
     ]:
         assert main(argv) == 2
         err = capsys.readouterr().err

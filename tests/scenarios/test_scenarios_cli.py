@@ -41,6 +41,7 @@ def test_run_writes_report_log_and_plot(tmp_path: Path, capsys: pytest.CaptureFi
         (["run", "force-bound", "--set", "speed_mm_s=-3"], "out of range"),
         (["run", "force-bound", "--set", "f_min_N=0.6"], "f_min < f_max"),
         (["run", "force-bound", "--set", "speed_mm_s"], "KEY=VALUE"),
+        (["run", "force-bound", "--set", "duration_s=1", "--set", "duration_s=2"], "--set duration_s given twice"),
         (["run", "no-such-scenario"], "no scenario"),
         (["run", "force-bound", "--video", "x.mp4"], "no renderer"),
         (["run", "force-bound", "--report", "/no/such/dir/r.json"], "does not exist"),

@@ -162,12 +162,16 @@ def get_scenario(name: str) -> Scenario:
 def parse_sets(scenario: Scenario, sets: Sequence[str]) -> dict[str, Any]:
     """``KEY=VALUE`` strings to a full parameter dict (defaults filled in)."""
     params = scenario.defaults()
+    given: set[str] = set()
     for item in sets:
         if "=" not in item:
             raise ConfigError(f"--set expects KEY=VALUE, got '{item}'")
         key, _, value = item.partition("=")
         key = key.strip()
         params[key] = scenario.param(key).parse(value.strip())
+        if key in given:  # the last one would win, silently (a campaign refuses it too)
+            raise ConfigError(f"--set {key} given twice")
+        given.add(key)
     return params
 
 
