@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from typing import TYPE_CHECKING, Callable, Sequence
 
@@ -111,6 +112,17 @@ def _load_registrars() -> None:
     _REGISTRARS.extend(subcommands.REGISTRARS)
 
 
+def _drop_stdout() -> None:
+    """Point standard output at /dev/null, so that the interpreter's last flush at exit does not
+    fail again (and print its own traceback) on the output that just failed."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):  # stdout closed or not a file: nothing to flush
+        pass
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     _load_registrars()
     parser = build_parser()
@@ -124,7 +136,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"forceskills: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # output piped into a pager that quit
+        _drop_stdout()
         return 0
+    except OSError as exc:  # the system refused an output (a full disk; stdout on /dev/full): one line
+        _drop_stdout()
+        where = f": {exc.filename}" if exc.filename else ""
+        print(f"forceskills: error: cannot write{where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("forceskills: interrupted", file=sys.stderr)
         return 130
