@@ -126,6 +126,17 @@ def test_python_programs_resolve_bare_axes_with_their_task() -> None:
                 poses=(Pose("p", {"rel.z": -0.02}),))
 
 
+def test_a_byte_order_mark_and_old_mac_line_ends_are_read(tmp_path: Path) -> None:
+    """Before, a BOM was 'unexpected character' at 1:1 and CR-only line ends made the file one line."""
+    text = "state a:\n  Wait 1 s\n  timeout 2 s goto done\nsuccess done\n"
+    expected = parse_program(text, "t.task")
+    assert parse_program("\ufeff" + text, "t.task") == expected
+    assert parse_program(text.replace("\n", "\r"), "t.task") == expected
+    bad = tmp_path / "bad.task"
+    bad.write_bytes(("\ufeff" + text.replace("2 s", "2 N")).replace("\n", "\r").encode("utf-8"))
+    assert [f"{d.line}:{d.col}" for d in check_file(bad)] == ["3:11"]
+
+
 def test_wait_takes_its_duration_by_key_too() -> None:
     """The parameter table says the duration "may be written without its key": with its key it was refused."""
     for form in ("Wait 0.5 s", "Wait [0.5 s]", "Wait [duration = 0.5 s]", "Wait [duration = 500 ms]"):

@@ -184,12 +184,16 @@ def _parse_piece(piece: str, budget: Deadline | None) -> Tree:
     return ip.feed_eof(last)
 
 
+_LONE_CR = re.compile(r"\r(?!\n)")
+
+
 def parse_text(text: str, file: str, budget: Deadline | None = None,
                max_errors: int | None = None) -> ParsedFile:
     """Parse every declaration of ``text``; never raises on bad input (only the
     budget's own exception, when it is spent). Parsing stops after
     ``max_errors`` syntax errors (the declarations after them are not read)."""
     pf = ParsedFile(file)
+    text = _LONE_CR.sub("\n", text.removeprefix("\ufeff"))  # a BOM is not text; a CR alone ends a line
     for start, line, piece in chunks(text):
         if budget is not None:
             budget.check()
