@@ -48,6 +48,12 @@ class TrajectoryGenerator:
         self.failed = False
         self._first = True
 
+    def _update(self) -> Result:
+        try:
+            return self._otg.update(self._inp, self._out)
+        except Exception:  # ruckig raises RuckigError on some invalid inputs
+            return Result.Error
+
     def step(
         self,
         x: np.ndarray,
@@ -94,10 +100,15 @@ class TrajectoryGenerator:
             inp.max_acceleration = a_max.tolist()
             inp.max_jerk = j_max.tolist()
             self._first = False
-        try:
-            res = self._otg.update(inp, self._out)
-        except Exception:  # ruckig raises RuckigError on some invalid inputs
-            res = Result.Error
+        res = self._update()
+        if res not in (Result.Working, Result.Finished) and self._pmode.any():
+            # Ruckig's time synchronization can fail on residuals of 1e-12 with a sync time of
+            # microseconds ("error in step 2 ... for t sync: 0.000002", pantor/ruckig#160): the
+            # same input without synchronization, once, before the fallback below
+            inp.per_dof_synchronization = [Synchronization.No] * self.m
+            res = self._update()
+            inp.per_dof_synchronization = [Synchronization.No if vm else Synchronization.Time
+                                           for vm in self._vmode]
         if res in (Result.Working, Result.Finished):
             self.x_next[:] = self._out.new_position
             self.v_next[:] = self._out.new_velocity
