@@ -115,6 +115,20 @@ def test_an_mjcf_equality_couples_its_joints(tmp_path: Path, extra: str, how: st
     assert f"left out: {'c3' if 'lock' in extra else 'c2, c3'} (" in default.limit_notes
 
 
+@pytest.mark.parametrize("extra", [
+    # a part welded to the hand (its free joint on the loop) follows the arm
+    '<worldbody><body name="part" pos="0.6 0 0.4"><freejoint/><geom size="0.02"/></body></worldbody>'
+    '<equality><weld body1="part" body2="b3"/></equality>',
+    # a mocap body drives the hand from outside
+    '<worldbody><body name="target" mocap="true" pos="0.6 0 0.4"/></worldbody>'
+    '<equality><weld body1="target" body2="b3"/></equality>',
+])
+def test_a_weld_to_a_part_or_a_mocap_body_couples_no_joint(tmp_path: Path, extra: str) -> None:
+    path = _write(tmp_path, "held.xml", _mjcf(extra))
+    r = fs.load_robot(path, ee="tip")
+    assert r.joint_names == ("c1", "c2", "c3") and "left out" not in r.limit_notes
+
+
 def test_an_inactive_equality_couples_nothing(tmp_path: Path) -> None:
     path = _write(tmp_path, "inactive.xml", _mjcf('<equality><joint joint1="c3" joint2="c2" active="false"/>'
                                                   "</equality>"))

@@ -224,9 +224,10 @@ def _read_urdf(path: Path, check: bool) -> _Description:
 def _root_element(path: Path) -> str | None:
     """The XML root element's tag, or None where the file does not parse far enough."""
     try:
-        for _event, element in ET.iterparse(path, events=("start",)):
-            return str(element.tag)
-    except ET.ParseError:
+        with open(path, "rb") as fh:
+            for _event, element in ET.iterparse(fh, events=("start",)):
+                return str(element.tag)
+    except (ET.ParseError, OSError):
         return None
     return None
 

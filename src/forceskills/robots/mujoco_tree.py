@@ -94,7 +94,8 @@ def joint_couplings(m: mujoco.MjModel, joint_names: list[str]) -> dict[str, str]
     An active equality ties them: ``<joint>`` (one joint to another, or to a
     constant), ``<tendon>`` (the joints of fixed tendons), ``<connect>`` and
     ``<weld>`` (a closed loop: every joint on the paths from the two bodies
-    to their common ancestor). The controller moves each controlled joint
+    to their common ancestor, unless a free joint is one of them, a part that
+    follows, or a mocap body is one end, which drives the arm). The controller moves each controlled joint
     on its own, so a coupled joint cannot be one of them."""
     out: dict[str, str] = {}
 
@@ -121,11 +122,16 @@ def joint_couplings(m: mujoco.MjModel, joint_names: list[str]) -> dict[str, str]
             note(joints, f"coupled by {label} (<tendon>)")
         elif etype in (int(mujoco.mjtEq.mjEQ_CONNECT), int(mujoco.mjtEq.mjEQ_WELD)):
             kind = int(m.eq_objtype[e])
-            a, b = _ancestors(m, body_of(kind, o1)), _ancestors(m, body_of(kind, max(o2, 0)))
+            b1, b2 = body_of(kind, o1), (0 if o2 < 0 else body_of(kind, o2))
+            a, b = _ancestors(m, b1), _ancestors(m, b2)
             common = next(x for x in a if x in b)
             loop = a[:a.index(common)] + b[:b.index(common)]
             joints = [j for x in loop
                       for j in range(int(m.body_jntadr[x]), int(m.body_jntadr[x]) + int(m.body_jntnum[x]))]
+            # a part held by a weld (a free joint on the loop) follows the arm, and a mocap body
+            # drives it from outside: neither ties the arm's joints to one another
+            if any(int(m.jnt_type[j]) == _FREE for j in joints) or m.body_mocapid[b1] >= 0 or m.body_mocapid[b2] >= 0:
+                continue
             kind_name = "connect" if etype == int(mujoco.mjtEq.mjEQ_CONNECT) else "weld"
             note(joints, f"in a closed loop by {label} (<{kind_name}>)")
     return out
