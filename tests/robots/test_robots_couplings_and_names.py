@@ -243,3 +243,13 @@ def test_a_joint_spring_is_named_in_the_notes(tmp_path: Path) -> None:
                                                           'name="c2" axis="0 1 0" stiffness="30" springref="0.3"'))
     assert "joint springs not in the model (stiffness: c2 30)" in fs.load_robot(path, ee="tip").limit_notes
     assert "spring" not in fs.load_robot(_write(tmp_path, "plain.xml", _mjcf()), ee="tip").limit_notes
+
+
+def test_a_directory_or_a_device_is_named_as_such(tmp_path: Path) -> None:
+    """Before, each was 'no such file'."""
+    with pytest.raises(fs.RobotModelError, match="and it is a directory$"):
+        fs.load_robot(tmp_path)
+    with pytest.raises(fs.RobotModelError, match="and not a regular file$"):
+        fs.load_robot("/dev/null")
+    with pytest.raises(fs.RobotModelError, match="and no such file$"):
+        fs.load_robot(tmp_path / "nope.xml")

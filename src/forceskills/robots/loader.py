@@ -496,7 +496,8 @@ def load_robot(
         path = Path(name_or_path)
         if not path.is_file():
             shipped = ", ".join(sorted(SHIPPED))
-            raise RobotModelError(f"no robot '{name_or_path}': not a shipped robot ({shipped}) and no such file")
+            what = ("it is a directory" if path.is_dir() else "not a regular file") if path.exists() else "no such file"
+            raise RobotModelError(f"no robot '{name_or_path}': not a shipped robot ({shipped}) and {what}")
         groups = {}
         uncontrolled = lambda n: False  # noqa: E731
         name = path.stem
