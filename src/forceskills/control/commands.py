@@ -23,7 +23,23 @@ import math
 from dataclasses import dataclass, field, replace
 from enum import Enum, IntEnum
 
+import numpy as np
+
 from forceskills.errors import ConfigError
+
+
+def _number(what: str, value: object, *, lo: float = -math.inf, lo_open: bool = False) -> float:
+    """``value`` as a finite float (a bool is not a number) not below ``lo``
+    (``lo_open``: above it); ConfigError naming ``what`` otherwise. A NaN
+    compares false with everything, so every check here is written to fail on it."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.number)):
+        raise ConfigError(f"{what} must be a number, got {value!r}")
+    v = float(value)  # type: ignore[arg-type]
+    if not math.isfinite(v):
+        raise ConfigError(f"{what} must be finite, got {v}")
+    if (lo_open and not v > lo) or (not lo_open and not v >= lo):
+        raise ConfigError(f"{what} must be {'positive' if lo == 0 and lo_open else f'>= {lo:g}'}, got {v:g}")
+    return v
 
 
 class Mode(str, Enum):
@@ -42,10 +58,8 @@ class Admittance:
     damping: float
 
     def __post_init__(self) -> None:
-        if not (self.mass > 0 and math.isfinite(self.mass)):
-            raise ConfigError(f"admittance mass must be positive, got {self.mass}")
-        if not (self.damping > 0 and math.isfinite(self.damping)):
-            raise ConfigError(f"admittance damping must be positive, got {self.damping}")
+        _number("admittance mass", self.mass, lo=0.0, lo_open=True)
+        _number("admittance damping", self.damping, lo=0.0, lo_open=True)
 
 
 @dataclass(frozen=True)
@@ -74,22 +88,28 @@ class ForceBound:
     soft: float | None = None
 
     def __post_init__(self) -> None:
+        # every value finite: a NaN half-width made every row's bound NaN, and the QP dropped the rows
+        for k in ("f_min", "f_max", "k_min", "k_max"):
+            _number(f"force bound {k}", getattr(self, k))
+        _number("force bound gamma", self.gamma, lo=0.0, lo_open=True)
+        _number("force bound noise", self.noise, lo=0.0)
+        me = self.model_error
+        if not isinstance(me, (tuple, list)) or len(me) != 2:
+            raise ConfigError(f"force bound model_error is two half-widths (on F, on dF/dt), got {me!r}")
+        object.__setattr__(self, "model_error", (_number("force bound model_error[0]", me[0], lo=0.0),
+                                                 _number("force bound model_error[1]", me[1], lo=0.0)))
         if not (0.0 <= self.f_min < self.f_max):
             raise ConfigError(f"force bound needs 0 <= f_min < f_max, got [{self.f_min}, {self.f_max}]")
         if not (0.0 < self.k_min <= self.k_max):
             raise ConfigError(f"force bound needs 0 < k_min <= k_max, got [{self.k_min}, {self.k_max}]")
-        if self.direction not in (1, -1):
-            raise ConfigError(f"force bound direction must be +1 or -1, got {self.direction}")
-        if not self.gamma > 0:
-            raise ConfigError(f"force bound gamma must be positive, got {self.gamma}")
-        if self.noise < 0 or min(self.model_error) < 0:
-            raise ConfigError("force bound noise and model-error half-widths must be >= 0")
+        if isinstance(self.direction, bool) or self.direction not in (1, -1):
+            raise ConfigError(f"force bound direction must be +1 or -1, got {self.direction!r}")
         if 2 * (self.noise + self.model_error[0]) >= self.f_max - self.f_min:
             raise ConfigError(
                 f"force band [{self.f_min}, {self.f_max}] N is narrower than the uncertainty "
                 f"2*(noise + model error) = {2 * (self.noise + self.model_error[0]):.3g} N"
             )
-        if self.soft is not None and not 0 < self.soft <= MAX_SLACK_WEIGHT:
+        if self.soft is not None and not 0 < _number("slack weight rho", self.soft) <= MAX_SLACK_WEIGHT:
             raise ConfigError(f"slack weight rho must be in (0, {MAX_SLACK_WEIGHT:g}], got {self.soft}: above, the "
                               "stage-1 QP is too ill-conditioned to solve in a cycle (a hard bound: no soft)")
 
@@ -112,6 +132,13 @@ class Weights:
     gp: float = 0.0
     gv: float = 0.0
 
+    def __post_init__(self) -> None:
+        # a negative or non-finite diagonal weight made the cost meaningless (the axis froze, ok=True)
+        for k in ("qp", "qv", "qpv"):
+            _number(f"weight {k}", getattr(self, k), lo=0.0)
+        for k in ("gp", "gv"):
+            _number(f"weight {k}", getattr(self, k))
+
 
 @dataclass(frozen=True)
 class Limits:
@@ -124,9 +151,7 @@ class Limits:
 
     def __post_init__(self) -> None:
         for k in ("v_max", "a_max", "j_max"):
-            val = getattr(self, k)
-            if not (val > 0 and math.isfinite(val)):
-                raise ConfigError(f"trajectory limit {k} must be positive, got {val}")
+            _number(f"trajectory limit {k}", getattr(self, k), lo=0.0, lo_open=True)
 
 
 DEFAULT_LINEAR_LIMITS = Limits(0.25, 1.0, 20.0)
@@ -165,7 +190,15 @@ class AxisCommand:
 
     def __post_init__(self) -> None:
         if not isinstance(self.mode, Mode):
-            object.__setattr__(self, "mode", Mode(self.mode))
+            try:
+                object.__setattr__(self, "mode", Mode(self.mode))
+            except ValueError:
+                raise ConfigError(f"axis mode must be P or V, got {self.mode!r}") from None
+        for name, cls in (("admittance", Admittance), ("force_bound", ForceBound), ("limits", Limits),
+                          ("weights", Weights)):
+            value = getattr(self, name)
+            if (value is not None or name == "weights") and not isinstance(value, cls):
+                raise ConfigError(f"axis {name} must be a {cls.__name__}, got {value!r}")
         if self.priority is not None:
             try:
                 if isinstance(self.priority, bool) or float(self.priority) != int(self.priority):  # type: ignore[arg-type]
@@ -176,8 +209,8 @@ class AxisCommand:
                                   f"got {self.priority!r}") from None
         if self.mode is Mode.V and self.target is None:
             object.__setattr__(self, "target", 0.0)
-        if self.target is not None and not math.isfinite(self.target):
-            raise ConfigError(f"axis target must be finite, got {self.target}")
+        if self.target is not None:
+            object.__setattr__(self, "target", _number("axis target", self.target))
 
     def with_target(self, target: float | None) -> "AxisCommand":
         return replace(self, target=target)

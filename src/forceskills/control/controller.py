@@ -22,6 +22,7 @@ constraint group that made the problem infeasible is named.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import Mapping, Sequence
@@ -47,6 +48,7 @@ from forceskills.control.cost import TrackingCost
 from forceskills.control.joint_limits import braking_command
 from forceskills.control.kernels import (
     all_finite,
+    any_nan,
     at_bound,
     cost_products,
     integrate,
@@ -114,6 +116,8 @@ class FallbackReason(str, Enum):
     STAGE1_FAILED = "stage1_failed"
     #: Ruckig rejected the input: the generator decelerates at its limits, the QP tracks that
     TRAJECTORY_GENERATION = "trajectory_generation"
+    #: a constraint wrote a NaN into its row (DAQP would ignore the row): the cycle brakes
+    CONSTRAINT_NOT_FINITE = "constraint_not_finite"
     #: q or q̇ handed to the controller is not finite: it brakes from the last finite state
     NONFINITE_INPUT = "nonfinite_input"
 
@@ -175,17 +179,29 @@ class ReactiveForceController:
         constraints: Sequence[Constraint] = (),
         priorities: bool = True,
     ) -> None:
-        if not ts > 0:
-            raise ConfigError(f"sampling time must be positive, got {ts}")
+        if isinstance(ts, bool) or not isinstance(ts, (int, float, np.number)) or not (math.isfinite(ts) and ts > 0):
+            raise ConfigError(f"sampling time must be positive and finite, got {ts!r}")
         try:
             stage2 = Stage2(stage2)
         except ValueError:
             raise ConfigError(f"stage2 must be one of {STAGE2_OBJECTIVES}, got '{stage2}'") from None
+        if isinstance(tasks, PoseTask):
+            raise ConfigError("tasks is a list of PoseTask: write [task]")
         if not tasks:
             raise ConfigError("the controller needs at least one task")
+        for t in tasks:
+            if not isinstance(t, PoseTask):
+                raise ConfigError(f"tasks are PoseTask objects, got {t!r}")
+            if t.robot is not robot:  # its frame ids and Jacobian columns are another model's
+                raise ConfigError(f"task '{t.name}' is built on robot '{t.robot.name}' ({t.robot.nq} joints), not on "
+                                  f"the controller's robot '{robot.name}' ({robot.nq} joints): build it on the "
+                                  "same RobotModel object")
         names = [t.name for t in tasks]
         if len(set(names)) != len(names):
             raise ConfigError(f"task names must be unique, got {names}")
+        if (isinstance(regularization, bool) or not isinstance(regularization, (int, float, np.number))
+                or not (math.isfinite(regularization) and regularization >= 0)):
+            raise ConfigError(f"regularization must be >= 0 and finite, got {regularization!r}")
         self.robot = robot
         self.tasks = list(tasks)
         self.ts = float(ts)
@@ -214,6 +230,7 @@ class ReactiveForceController:
         self._axis_index = {a: i for i, a in enumerate(self.axis_names)}
         # per-axis command state
         self.commands: list[AxisCommand] = [AxisCommand(Mode.P, None) for _ in range(m)]
+        self._shape_q, self._shape_mu = (n,), (m,)
         self._applied: list[AxisCommand | None] = [None] * m
         self._target = np.zeros(m)
         #: where each axis was when its group's motion last got a command (a P motion's straight line
@@ -329,8 +346,17 @@ class ReactiveForceController:
             raise ConfigError(f"unknown axis '{name}'; axes: {', '.join(self.axis_names)}") from None
 
     def set_command(self, axis: str | int, command: AxisCommand) -> None:
-        """Command one axis from the next cycle on (mode changes are smooth)."""
-        i = self.axis(axis) if isinstance(axis, str) else int(axis)
+        """Command one axis (its name, or its index in ``axis_names``) from the next cycle on (mode
+        changes are smooth)."""
+        if isinstance(axis, str):
+            i = self.axis(axis)
+        elif isinstance(axis, (int, np.integer)) and not isinstance(axis, bool) and 0 <= axis < len(self.commands):
+            i = int(axis)  # not negative: -1 would have commanded the last axis
+        else:
+            raise ConfigError(f"axis must be a name ({', '.join(self.axis_names)}) or an index in "
+                              f"[0, {len(self.commands) - 1}], got {axis!r}")
+        if not isinstance(command, AxisCommand):
+            raise ConfigError(f"the command of axis '{self.axis_names[i]}' must be an AxisCommand, got {command!r}")
         self.commands[i] = command
 
     def set_commands(self, commands: Mapping[str, AxisCommand]) -> None:
@@ -455,6 +481,15 @@ class ReactiveForceController:
             True, FallbackReason.NONE, "", "", True, 0.0)
         res.levels, res.levels_failed, res.scaled, res.scale, res.stalled = 1, 0, False, 1.0, False
         self.cycles += 1
+        n, m = self._shape_q, self._shape_mu
+        if (getattr(q, "shape", None) != n or getattr(v, "shape", None) != n
+                or (wrench is not None and getattr(wrench, "shape", None) != m)
+                or (evasive_velocity is not None and getattr(evasive_velocity, "shape", None) != n)):
+            raise ConfigError(f"step takes q, v (and evasive_velocity) of shape {n} and a wrench of shape {m}, "
+                              f"got q {np.shape(q)}, v {np.shape(v)}, wrench "
+                              f"{None if wrench is None else np.shape(wrench)}, evasive_velocity "
+                              f"{None if evasive_velocity is None else np.shape(evasive_velocity)} (a caller's bug: "
+                              "a scalar wrench was spread over every axis)")
         if not (all_finite(q) and all_finite(v)):
             return self._nonfinite_input()
         self._q_last[:] = q
@@ -520,6 +555,9 @@ class ReactiveForceController:
             con.write(cs, self._lo, self._hi, rows)
         G, h, soft, rho = rows.views()
         labels = rows.labels
+        if any_nan(h) or any_nan(G):  # the solver would drop a NaN row, and the constraint with it
+            bad = int(np.flatnonzero(np.isnan(h) | np.isnan(G).any(axis=1))[0])
+            return self._fallback(q, v, FallbackReason.CONSTRAINT_NOT_FINITE, f"row {labels[bad]}")
         key = hash(tuple(labels)) & 0xFFFF
         if not self.priorities or len(self._levels_present) <= 1:  # one level: the paper's stage 1 as it stands
             H = self._H  # (8) over every axis; the levels build their own

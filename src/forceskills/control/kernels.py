@@ -124,6 +124,15 @@ def all_finite(a: np.ndarray) -> bool:  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
+def any_nan(a: np.ndarray) -> bool:  # pragma: no cover - compiled
+    """Some element of ``a`` NaN (no temporary array); infinities are not NaN."""
+    for x in a.flat:
+        if math.isnan(x):
+            return True
+    return False
+
+
+@njit(cache=True, nogil=True)
 def wrap_to_nearest(tgt: np.ndarray, x: np.ndarray, where: np.ndarray) -> None:  # pragma: no cover
     """tgt ← x + atan2(sin(tgt − x), cos(tgt − x)) where ``where``: the angular target nearest the
     position (``ReactiveForceController._wrap_to``'s operations)."""
@@ -301,6 +310,8 @@ def warm_up() -> None:
     integrate(z1, z1, z1, -z2, z2, 0.004, z1.copy(), z1.copy(), z1.copy())
     all_finite(z1)
     all_finite(J)
+    any_nan(z1)
+    any_nan(J)
     wrap_to_nearest(zm.copy(), zm, b)
     ruckig_inputs(zm, zm, b, zm2, zm2, zm.copy(), zm.copy(), zm.copy())
     robust_bounds(0.0, 0.0, 0.004, ro, ro, ro, ro, 0.1, 1.0, 0.1, True, 1e-9)

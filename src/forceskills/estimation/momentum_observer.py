@@ -251,6 +251,12 @@ class MomentumObserver:
         motor torque over the elapsed interval ``dt`` (s). The first call
         after construction only initialises (returns r = 0).
         """
+        n = self.r.shape[0]
+        shape = (n,)
+        if (getattr(q, "shape", None) != shape or getattr(v, "shape", None) != shape
+                or getattr(tau, "shape", None) != shape):  # the kernels index n elements of each, unchecked
+            raise ConfigError(f"observer of {n} joints: q, v and tau must each be an array of shape ({n},), got "
+                              f"{np.shape(q)}, {np.shape(v)}, {np.shape(tau)}")
         if not self.initialized:
             self.reset(q, v)
             return self.r_ext

@@ -107,6 +107,7 @@ class MeasurementCheck:
         self._c = np.zeros(n)
         self._bad = np.zeros(n, dtype=bool)
         self._no_tau = np.zeros(0)
+        self._shape = (n,)
         #: what the last bad sample was (joint, what, value), for the failure message
         self.problem = ""
         # the kernel compiled before any loop (a sample's arrays: float64, contiguous, as the boundary's)
@@ -119,6 +120,13 @@ class MeasurementCheck:
 
     def check(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray | None) -> bool:
         """True when (q, q̇, τ) is plausible; else False and :attr:`problem` says why."""
+        shape = self._shape
+        if (getattr(q, "shape", None) != shape or getattr(v, "shape", None) != shape
+                or (tau is not None and getattr(tau, "shape", None) != shape)):  # a driver's bug: not read
+            self.problem = (f"a sample of the wrong shape (q {np.shape(q)}, q̇ {np.shape(v)}, τ "
+                            f"{'none' if tau is None else np.shape(tau)}; {shape} expected)")
+            self._have_prev = False
+            return False
         if _k.measurement_ok(q, v, self._no_tau if tau is None else tau, tau is not None, self.lo, self.hi,
                              self.v_hi, self.v_cons, self._q_prev, self._v_prev, self._have_prev, self.ts):
             self._have_prev = True  # the kernel kept (q, q̇) as the previous sample

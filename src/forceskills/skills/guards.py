@@ -75,6 +75,12 @@ class Condition:
     def __and__(self, other: "Condition") -> "AllOf":
         return AllOf(_flatten(AllOf, self) + _flatten(AllOf, other))
 
+    def __bool__(self) -> bool:
+        # Python's `and`/`or` would keep one side without a word: `(|Fz| >= 1) and (time >= 0.1)` was
+        # the time alone
+        raise TypeError(f"a guard condition ({self.describe()}) is not true or false by itself: combine "
+                        "conditions with & and |, not 'and' and 'or'")
+
     def __or__(self, other: "Condition") -> "AnyOf":
         return AnyOf(_flatten(AnyOf, self) + _flatten(AnyOf, other))
 
