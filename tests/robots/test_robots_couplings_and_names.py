@@ -253,3 +253,5 @@ def test_a_directory_or_a_device_is_named_as_such(tmp_path: Path) -> None:
         fs.load_robot("/dev/null")
     with pytest.raises(fs.RobotModelError, match="and no such file$"):
         fs.load_robot(tmp_path / "nope.xml")
+    with pytest.raises(fs.RobotModelError, match="^no robot '': give a shipped robot's name"):
+        fs.load_robot("")  # Path('') is '.', a directory

@@ -493,6 +493,8 @@ def load_robot(
         uncontrolled = spec.uncontrolled
         name = spec.name
     else:
+        if str(name_or_path) == "":
+            raise RobotModelError("no robot '': give a shipped robot's name or an MJCF/URDF file")
         path = Path(name_or_path)
         if not path.is_file():
             shipped = ", ".join(sorted(SHIPPED))

@@ -1,4 +1,4 @@
-"""Units of the task-level language, converted to SI at the edge (DESIGN.md, "Conventions").
+"""Units of the task-level language, converted to SI at the edge (docs/conventions.md, "Units").
 
 Every physical quantity in a ``.task`` file carries a unit; the parser turns
 ``75 mm/s`` into ``0.075`` (m/s) with :func:`si` and never lets a unit
