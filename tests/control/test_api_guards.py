@@ -150,3 +150,17 @@ def test_python_and_or_between_guards_is_an_error() -> None:
     with pytest.raises(TypeError, match="not true or false by itself"):
         bool(Fz >= 1.0)
     assert ((abs(Fz) >= 1.0) & (time_in_state >= 0.1)).describe() == "|Fz| >= 1 N and time >= 0.1 s"
+
+
+def test_states_and_poses_take_what_a_user_writes_or_say_why() -> None:
+    from forceskills.skills import Pose, State, Until, Wait
+
+    one = State("s", Wait(1.0), Until(time_in_state >= 0.5))  # one guard, not wrapped in a tuple
+    assert len(one.transitions) == 1
+    with pytest.raises(ConfigError, match="kind must be one of skill, success, failure"):
+        State("s", Wait(1.0), kind="bogus")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="transitions are a sequence"):
+        State("s", Wait(1.0), 5)  # type: ignore[arg-type]
+    assert Pose("p", {"z": np.float32(0.25)}).values == (("z", 0.25),)
+    with pytest.raises(ConfigError, match="value of 'z' must be a number, got True"):
+        Pose("p", {"z": True})

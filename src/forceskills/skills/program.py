@@ -30,6 +30,8 @@ from enum import Enum, StrEnum
 from typing import Any as AnyType
 from typing import Iterable, Mapping, Sequence
 
+import numpy as np
+
 from forceskills.errors import ConfigError
 from forceskills.skills.axes import alias_note, axis_problem, is_angular, qualify, sort_key
 from forceskills.skills.diagnostics import Diagnostic, ProgramError
@@ -94,7 +96,9 @@ class Pose:
                 p = axis_problem(a)
                 if p:
                     raise ConfigError(f"pose '{self.name}': {p}")
-                if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
+                    raise ConfigError(f"pose '{self.name}': value of '{a}' must be a number, got {v!r}")
+                if not math.isfinite(v):
                     raise ConfigError(f"pose '{self.name}': value of '{a}' must be finite, got {v}")
                 why = pose_value_problem(self.name, a, v)
                 if why:
@@ -187,8 +191,18 @@ class State:
     def __post_init__(self) -> None:
         if not _is_name(self.name):
             raise ConfigError(f"state names are identifiers, got {self.name!r}")
-        object.__setattr__(self, "transitions", tuple(self.transitions))
-        object.__setattr__(self, "kind", StateKind(self.kind))
+        if isinstance(self.transitions, Transition):  # one guard, not wrapped in a tuple
+            object.__setattr__(self, "transitions", (self.transitions,))
+        try:
+            object.__setattr__(self, "transitions", tuple(self.transitions))
+        except TypeError:
+            raise ConfigError(f"state '{self.name}': transitions are a sequence of Transition objects, got "
+                              f"{self.transitions!r}") from None
+        try:
+            object.__setattr__(self, "kind", StateKind(self.kind))
+        except ValueError:
+            raise ConfigError(f"state '{self.name}': kind must be one of "
+                              f"{', '.join(k.value for k in StateKind)}, got {self.kind!r}") from None
         for t in self.transitions:
             if not isinstance(t, Transition):
                 raise ConfigError(f"state '{self.name}': transitions are Transition objects, got {t!r}")
