@@ -64,7 +64,9 @@ class Param:
     def describe(self) -> str:
         rng = ""
         if self.kind in (int, float) and (math.isfinite(self.lo) or math.isfinite(self.hi)):
-            rng = f" [{self.lo:g}..{self.hi:g}]"
+            def fmt(x: float) -> str:  # an int key's bounds in full: 2147483648, not 2.14748e+09
+                return f"{int(x)}" if self.kind is int and math.isfinite(x) else f"{x:g}"
+            rng = f" [{fmt(self.lo)}..{fmt(self.hi)}]"
         unit = f" {self.unit}" if self.unit else ""
         ch = f" ({'|'.join(self.choices)})" if self.choices else ""
         return f"{self.key}={self.default}{unit}{rng}{ch}  {self.help}".rstrip()
