@@ -28,6 +28,7 @@ from forceskills.analysis.campaign import (
     run_trial,
     wilson_interval,
 )
+from forceskills.analysis.campaign.table import format_table
 from forceskills.cli import main
 from forceskills.errors import ConfigError
 
@@ -219,6 +220,22 @@ def test_aggregate_is_generic_with_the_named_aggregates() -> None:
     assert b["failures"] == {"exception": 1}  # a record of format 1 (no "failure" field) raised
     assert b["metrics"]["peak_force_N"] == {"mean": 2.0, "min": 2.0, "max": 2.0}
     assert b["time_s"]["std"] is None and b["time_s"]["n"] == 1  # no spread from one value
+
+
+def test_a_success_without_the_time_metric_is_left_out_of_the_time(capsys: pytest.CaptureFixture[str]) -> None:
+    """Before, such a trial counted with its whole simulated time: the paper's program's cell (x=-1, phi=0) read
+    1.30 s over 18 successes, of which 13 had released short of the bottom (no insertion time); the 5 that have
+    one average 1.65 s."""
+    spec = CampaignSpec("x", grid={"k": [1]})
+    trials = [_trial(0, 0, True, {"insertion_time_s": 1.6}, sim_time_s=3.0),
+              _trial(0, 1, True, {"insertion_time_s": 1.8}, sim_time_s=3.0),
+              _trial(0, 2, True, {"insertion_time_s": None}, sim_time_s=1.1)]
+    (a,) = aggregate(spec, trials)
+    assert a["time_s"]["metric"] == "insertion_time_s" and a["time_s"]["n"] == 2
+    assert a["time_s"]["mean"] == pytest.approx(1.7) and a["time_s"]["min"] == 1.6
+    report = {"campaign": {"grid": {"k": [1]}}, "aggregate": [a]}
+    row = format_table(report).splitlines()[2]
+    assert "1.7 ± 0.14 (2 of 3)" in row
 
 
 def test_aggregate_force_bound_violation_and_fallbacks() -> None:

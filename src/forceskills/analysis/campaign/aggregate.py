@@ -57,12 +57,11 @@ def time_metric(trials: Sequence[dict[str, Any]]) -> str:
 
 
 def trial_time(t: dict[str, Any], metric: str) -> float | None:
-    """The trial's time to complete: the metric, else its simulated time."""
-    if metric != "sim_time_s":
-        v = _num((t.get("metrics") or {}).get(metric))
-        if v is not None:
-            return v
-    return _num(t.get("sim_time_s"))
+    """The trial's time to complete by the campaign's one ``metric`` (None where the trial has none:
+    a trial without it is left out of the mean, not given its whole simulated time instead)."""
+    if metric == "sim_time_s":
+        return _num(t.get("sim_time_s"))
+    return _num((t.get("metrics") or {}).get(metric))
 
 
 def force_bound_margin(t: dict[str, Any]) -> float | None:

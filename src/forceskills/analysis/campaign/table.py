@@ -54,7 +54,11 @@ def _time(a: dict[str, Any]) -> str:
     t = a["time_s"]
     if t["mean"] is None:
         return "-"
-    return fmt_num(t["mean"]) + (f" ± {fmt_num(t['std'], 2)}" if t.get("std") is not None else "")
+    text = fmt_num(t["mean"]) + (f" ± {fmt_num(t['std'], 2)}" if t.get("std") is not None else "")
+    ok = a.get("successes")
+    if isinstance(ok, int) and t.get("n") is not None and t["n"] < ok:  # successes without the time metric
+        text += f" ({t['n']} of {ok})"
+    return text
 
 
 def _errors(a: dict[str, Any]) -> str:
@@ -98,5 +102,5 @@ def format_table(report: dict[str, Any], target: float = DEFAULT_TARGET) -> str:
     fm = agg[0]["peak_force_N"]["metric"] if agg else None
     lines.append(f"(ok: successful trials of n; 95% CI: Wilson score interval of the success rate; vs {tpct}: "
                  f"where that interval lies against {tpct}; time: {tm} of the successful trials, mean ± sample "
-                 f"standard deviation; peak force: {fm or 'n/a'})")
+                 f"standard deviation, (k of n) where only k of them have it; peak force: {fm or 'n/a'})")
     return "\n".join(lines)
