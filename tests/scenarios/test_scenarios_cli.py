@@ -42,6 +42,12 @@ def test_run_writes_report_log_and_plot(tmp_path: Path, capsys: pytest.CaptureFi
         (["run", "force-bound", "--set", "f_min_N=0.6"], "f_min < f_max"),
         (["run", "force-bound", "--set", "speed_mm_s"], "KEY=VALUE"),
         (["run", "force-bound", "--set", "duration_s=1", "--set", "duration_s=2"], "--set duration_s given twice"),
+        # refused before the run (before: after a PASS, with exit 2, or a traceback and exit 1)
+        (["run", "joint-limits", "--set", "duration_s=0.1", "--plot", "jl.png"], "records no time series"),
+        (["run", "force-bound", "--plot", "x.pgf"], "'.pgf' is not a known extension"),
+        # in range, and no cycle: a traceback (admittance-1dof) or an empty PASS (joint-limits)
+        (["run", "admittance-1dof", "--set", "duration_s=0.01", "--set", "ts=0.02"], "no cycle would run"),
+        (["run", "joint-limits", "--set", "duration_s=0.01", "--set", "ts=0.02"], "no cycle would run"),
         (["run", "no-such-scenario"], "no scenario"),
         (["run", "force-bound", "--video", "x.mp4"], "no renderer"),
         (["run", "force-bound", "--report", "/no/such/dir/r.json"], "does not exist"),
@@ -79,3 +85,18 @@ def test_snapshots_need_a_renderer_and_are_reported(tmp_path) -> None:  # type: 
     assert st["position"] + st["velocity"] + st["actuation"] + st["constraint_solver"] <= st["step"]
     assert 0.0 < st["integrator"] < st["step"]
     assert st["step"] == pytest.approx(1e6 * rep["cell_timing"]["physics_s"] / rep["cell_timing"]["physics_steps"])
+
+
+def test_the_log_is_written_under_the_name_given(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Before, numpy added '.npz' to 'UP.NPZ' (the check accepts the extension in any case): UP.NPZ.npz."""
+    log = tmp_path / "UP.NPZ"
+    assert main(["run", "force-bound", "--set", "duration_s=0.8", "--log", str(log)]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["UP.NPZ"]
+    assert {"t", "trace"} <= set(np.load(log).files)
+    assert f"time series written to {log}" in capsys.readouterr().out
+
+
+def test_a_campaign_of_runs_without_a_cycle_is_refused_before_the_first(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["campaign", "admittance-1dof", "--set", "ts=0.02", "--grid", "duration_s=0.01,1"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("forceskills: error: cell 0 (duration_s=0.01): duration_s 0.01 s is shorter")

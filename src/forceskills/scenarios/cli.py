@@ -94,7 +94,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     params = parse_sets(sc, args.set or [])
     # every output is checked before the run: a failure is one line, exit 2, not a traceback after it
     check_outputs(report=args.report, log=args.log, plot=args.plot, video=args.video, viewer=args.viewer,
-                  renders=sc.renders, scenario=sc.name)
+                  renders=sc.renders, scenario=sc.name, series=sc.series)
     progress = _Progress()
     options = RunOptions(progress=progress, video=args.video, viewer=args.viewer)
     sink: list[Any] = []
@@ -109,7 +109,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         import numpy as np
 
         trace = json.dumps(strict(report["trace"]), allow_nan=False)
-        np.savez_compressed(args.log, trace=trace, **out.series)
+        with open(args.log, "wb") as fh:  # to a file: numpy would add ".npz" to a name ending in ".NPZ"
+            np.savez_compressed(fh, trace=trace, **out.series)
         print(f"  time series written to {args.log} ({', '.join(k for k in out.series)})")
     if args.plot:
         from forceskills.analysis.plots import plot_run

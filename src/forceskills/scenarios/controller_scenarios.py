@@ -197,6 +197,7 @@ register(Scenario(
         Param("ts", 0.004, "s", "control period", float, 1e-4, 0.02),
     ),
     run_joint_limits,
+    series=False,
 ))
 
 
@@ -455,6 +456,7 @@ register(Scenario(
     _ARM + (Param("spin_rad_s", 3.0, "rad/s", "the spin speed of psi", float, 0.01, 4.0),
             Param("duration_s", 4.0, "s", "simulated time", float, 0.01, 600.0)),
     run_spin_limit,
+    series=False,
 ))
 register(Scenario(
     "unreachable",
@@ -465,4 +467,5 @@ register(Scenario(
             Param("dir_z", 0.0, "", "direction of the target, z", float, -1.0, 1.0),
             Param("duration_s", 6.0, "s", "simulated time", float, 0.01, 600.0)),
     run_unreachable,
+    series=False,
 ))

@@ -58,7 +58,9 @@ def plot_extensions() -> tuple[str, ...]:
         raise ConfigError("--plot needs matplotlib: pip install 'forceskills[plot]'")
     from matplotlib.backend_bases import FigureCanvasBase
 
-    return tuple(sorted(f".{e}" for e in FigureCanvasBase.get_supported_filetypes()))
+    # .pgf is LaTeX source that matplotlib compiles with xelatex to lay out the text: a run would end
+    # in "'xelatex' not found" after the simulation
+    return tuple(sorted(f".{e}" for e in FigureCanvasBase.get_supported_filetypes() if e != "pgf"))
 
 
 def _probe(code: str, what: str) -> None:
@@ -114,11 +116,14 @@ def check_video_extras() -> None:
 
 def check_outputs(report: str | None = None, log: str | None = None, plot: str | None = None,
                   video: str | None = None, viewer: bool = False, renders: bool = True,
-                  scenario: str = "") -> None:
+                  scenario: str = "", series: bool = True) -> None:
     """Every check of the module, in the order a user fixes them; ConfigError on the first failure."""
     if (video or viewer) and not renders:
         raise ConfigError(f"scenario '{scenario}' has no renderer: --video and --viewer need a MuJoCo "
                           "scenario")
+    if plot is not None and not series:
+        raise ConfigError(f"--plot: scenario '{scenario}' records no time series to draw (its report and "
+                          "summary have its figures)")
     # the extensions are disjoint, so two outputs never name the same file
     for flag, path, exts in (("--report", report, (".json",)), ("--log", log, (".npz",)),
                              ("--plot", plot, None), ("--video", video, VIDEO_EXTENSIONS)):

@@ -124,8 +124,10 @@ class Scenario:
     #: whether the scenario renders (--video, --viewer)
     renders: bool = False
     #: what a run checks of its full parameters before anything is built (its program file and
-    #: text), raising ConfigError; a campaign calls it for every cell before the first trial
+    #: text), raising ConfigError; run_scenario calls it, a campaign for every cell before the first trial
     check: Callable[[dict[str, Any]], None] | None = None
+    #: whether a run records time series (for --plot; --log then holds only the trace)
+    series: bool = True
 
     def param(self, key: str) -> Param:
         for p in self.params:
@@ -211,6 +213,14 @@ def report_json(report: dict[str, Any]) -> str:
     return json.dumps(strict(report), indent=2, allow_nan=False)
 
 
+def check_one_cycle(params: dict[str, Any]) -> None:
+    """A run's ``duration_s`` holds at least one control period ``ts`` (its own, else 4 ms): both may be
+    within their ranges and still give no cycle (``duration_s=0.01``, ``ts=0.02``: round(0.5) is 0)."""
+    d, ts = params.get("duration_s"), params.get("ts", 0.004)
+    if isinstance(d, (int, float)) and isinstance(ts, (int, float)) and ts > 0 and round(d / ts) < 1:
+        raise ConfigError(f"duration_s {d:g} s is shorter than one control period ({ts:g} s): no cycle would run")
+
+
 def run_scenario(name: str, params: dict[str, Any] | None = None, options: RunOptions | None = None,
                  outcome_sink: list[ScenarioOutcome] | None = None) -> dict[str, Any]:
     """Run a scenario with a (partial) parameter dict; returns the report.
@@ -230,12 +240,16 @@ def run_scenario(name: str, params: dict[str, Any] | None = None, options: RunOp
                 raise ConfigError(f"{k}: expected a number, got {v!r}") from None
         p.check(v)
         full[k] = v
+    check_one_cycle(full)
+    if sc.check is not None:
+        sc.check(full)
     t0 = time.perf_counter()
     out = sc.run(full, options)
     wall = time.perf_counter() - t0
     report: dict[str, Any] = {
         "scenario": name,
-        "success": bool(out.success),
+        # a run in which no control cycle ran has shown nothing: not a pass
+        "success": bool(out.success) and (len(out.cycle_times_s) > 0 or out.sim_time_s > 0),
         "params": full,
         "metrics": out.metrics,
         "trace": out.trace,

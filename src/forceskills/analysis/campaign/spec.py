@@ -148,22 +148,23 @@ class CampaignSpec:
 
 
 def check_cells(spec: CampaignSpec, trials: Sequence[TrialSpec]) -> None:
-    """What a run checks before it starts (the scenario's ``check``: its program
-    file and text) on the first trial of every cell, before any trial runs: a
-    bad program is a one-line ConfigError naming the cell, not a campaign of
-    failed trials."""
-    from forceskills.scenarios.registry import get_scenario
+    """What a run checks before it starts (at least one control cycle; the
+    scenario's ``check``: its program file and text) on the first trial of every
+    cell, before any trial runs: a bad program is a one-line ConfigError naming
+    the cell, not a campaign of failed trials."""
+    from forceskills.scenarios.registry import check_one_cycle, get_scenario
 
     sc = get_scenario(spec.scenario)
-    if sc.check is None:
-        return
     checked: set[int] = set()
     for t in trials:
         if t.cell in checked:
             continue
         checked.add(t.cell)
         try:
-            sc.check({**sc.defaults(), **t.params})
+            full = {**sc.defaults(), **t.params}
+            check_one_cycle(full)
+            if sc.check is not None:
+                sc.check(full)
         except ForceSkillsError as exc:
             cell = spec.cells()[t.cell] if spec.grid else {}
             where = f"cell {t.cell} ({', '.join(f'{k}={v}' for k, v in cell.items())})" if cell else "every trial"
