@@ -406,6 +406,35 @@ def test_sigint_to_the_cli_writes_the_report_and_exits_130(tmp_path: Path) -> No
     assert "Traceback" not in err and "KeyboardInterrupt" not in err
 
 
+def test_a_second_ctrl_c_while_the_campaign_stops_does_not_lose_the_report(tmp_path: Path) -> None:
+    """Two SIGINTs 10 ms apart: before, the second escaped the abort-and-save, the last report on disk was a
+    periodic one (``interrupted`` false) and no resume command was printed."""
+    path = tmp_path / "twice.json"
+    cmd = [sys.executable, "-m", "forceskills.cli", "campaign", "force-bound",
+           "--grid", "stiffness_N_m=1100,1300,1450,1600,1800", "--trials", "12", "--workers", "2",
+           "--report", str(path), "--save-every", "1"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and proc.poll() is None:
+            if path.exists() and len(json.loads(path.read_text())["trials"]) >= 2:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, "the campaign finished before it could be interrupted"
+        os.killpg(proc.pid, signal.SIGINT)
+        time.sleep(0.01)
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err
+    rep = json.loads(path.read_text())
+    assert rep["interrupted"] is True and 2 <= len(rep["trials"]) < 60
+    assert "Traceback" not in err
+
+
 # ----------------------------------------------------------------------- ray
 @pytest.fixture(scope="module")
 def ray_local() -> Iterator[Any]:

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import os
+import signal
+import threading
 import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, Callable, TextIO
 
 from forceskills.analysis.campaign.jsonio import write_json_atomic
 from forceskills.analysis.campaign.local_pool import LocalPool
@@ -103,6 +105,7 @@ def run_campaign(spec: CampaignSpec, *, backend: str = "local", workers: int | N
     t0 = time.monotonic()
     ran = 0
     interrupted = False
+    restore: Callable[[], object] = lambda: None  # noqa: E731
     rn: TrialRunner | None = runner
     if todo:
         try:
@@ -130,6 +133,7 @@ def run_campaign(spec: CampaignSpec, *, backend: str = "local", workers: int | N
                     bar.draw()
         except KeyboardInterrupt:
             interrupted = True
+            restore = _hold_interrupts()  # a second Ctrl-C here lost the report (before the save below)
             if rn is not None:
                 rn.abort()
         except BaseException:
@@ -140,6 +144,22 @@ def run_campaign(spec: CampaignSpec, *, backend: str = "local", workers: int | N
             rn.close()
         finally:
             bar.finish()
-    meta["finished"] = now_iso()
-    report = save(interrupted)
+    try:
+        meta["finished"] = now_iso()
+        report = save(interrupted)
+    finally:
+        restore()
     return CampaignResult(report, interrupted, ran, time.monotonic() - t0)
+
+
+def _hold_interrupts() -> Callable[[], None]:
+    """Ignore Ctrl-C while an interrupted campaign stops its workers and saves its report; returns the
+    function that restores the handler (nothing to do outside the main thread, where Python takes no
+    signals)."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def restore() -> None:
+        signal.signal(signal.SIGINT, previous)
+    return restore
