@@ -337,11 +337,13 @@ def test_bad_fake_settings_are_one_line_errors(capsys) -> None:
     (["--stats", "stats.txt"], "--stats: '.txt' is not a known extension"),
     (["--stats", "/no/such/dir/stats.json"], "--stats: directory '/no/such/dir' does not exist"),
 ])
-def test_bad_fake_arguments_are_refused_before_a_socket_opens(args: list[str], needle: str, capsys) -> None:
+def test_bad_fake_arguments_are_refused_before_a_socket_opens(args: list[str], needle: str, capsys, tmp_path,
+                                                              monkeypatch) -> None:
     """Before, each of these was a traceback (OverflowError, gaierror, FileNotFoundError after the run) or a
     silent exit 0 (--ticks 0, the same port for both arms)."""
     from forceskills.drivers.abb_egm import cli
 
+    monkeypatch.chdir(tmp_path)  # where a refused --stats would have been written
     assert cli.main(["--ticks", "3", *args, "--clock", "lockstep", "--lockstep-timeout", "0.01"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("egm-fake: error: ") and needle in err and err.count("\n") == 1, err
