@@ -106,7 +106,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         from forceskills.analysis.campaign.success_map import plot_success_map
 
         info = plot_success_map(rep, args.plot, axes=args.plot_axes, target=args.success_target)
-        print(f"plot written to {args.plot} ({len(info['panels'])} panel(s): {info['y']} against {info['x']})")
+        shown = f"{info['y']} against {info['x']}" if info["y"] else f"success along {info['x']}"  # one grid key
+        print(f"plot written to {args.plot} ({len(info['panels'])} panel(s): {shown})")
     if result.interrupted:
         print(f"interrupted: {len(rep['trials'])}/{n} trials kept in {report_path}; resume with:\n  "
               + resume_command(spec, report_path, args.backend, args.workers, args.address, args.trial_timeout),
