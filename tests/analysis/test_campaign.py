@@ -377,8 +377,9 @@ def test_ctrl_c_in_the_parent_loop_keeps_finished_trials_and_resumes(tmp_path: P
     assert final["trials"][:3] == rep["trials"]
 
 
-def test_sigint_to_the_cli_writes_the_report_and_exits_130(tmp_path: Path) -> None:
-    path = tmp_path / "sigint.json"
+def _interrupt_the_cli(path: Path, gaps_s: tuple[float, ...]) -> tuple[int, str]:
+    """A force-bound campaign through the CLI, sent SIGINT once it has saved 2 trials, then again after each
+    of ``gaps_s``; its exit code and standard error."""
     cmd = [sys.executable, "-m", "forceskills.cli", "campaign", "force-bound",
            "--grid", "stiffness_N_m=1100,1300,1450,1600,1800", "--trials", "12", "--workers", "2",
            "--report", str(path), "--save-every", "1"]
@@ -395,11 +396,20 @@ def test_sigint_to_the_cli_writes_the_report_and_exits_130(tmp_path: Path) -> No
             time.sleep(0.05)
         assert proc.poll() is None, "the campaign finished before it could be interrupted"
         os.killpg(proc.pid, signal.SIGINT)
-        out, err = proc.communicate(timeout=60)
+        for gap in gaps_s:
+            time.sleep(gap)
+            os.killpg(proc.pid, signal.SIGINT)
+        _out, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
-    assert proc.returncode == 130, err
+    return proc.returncode, err
+
+
+def test_sigint_to_the_cli_writes_the_report_and_exits_130(tmp_path: Path) -> None:
+    path = tmp_path / "sigint.json"
+    code, err = _interrupt_the_cli(path, ())
+    assert code == 130, err
     rep = json.loads(path.read_text())
     assert rep["interrupted"] is True and 2 <= len(rep["trials"]) < 60
     assert "resume with" in err and f"--resume {path}" in err
@@ -410,26 +420,8 @@ def test_a_second_ctrl_c_while_the_campaign_stops_does_not_lose_the_report(tmp_p
     """Two SIGINTs 10 ms apart: before, the second escaped the abort-and-save, the last report on disk was a
     periodic one (``interrupted`` false) and no resume command was printed."""
     path = tmp_path / "twice.json"
-    cmd = [sys.executable, "-m", "forceskills.cli", "campaign", "force-bound",
-           "--grid", "stiffness_N_m=1100,1300,1450,1600,1800", "--trials", "12", "--workers", "2",
-           "--report", str(path), "--save-every", "1"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and proc.poll() is None:
-            if path.exists() and len(json.loads(path.read_text())["trials"]) >= 2:
-                break
-            time.sleep(0.05)
-        assert proc.poll() is None, "the campaign finished before it could be interrupted"
-        os.killpg(proc.pid, signal.SIGINT)
-        time.sleep(0.01)
-        os.killpg(proc.pid, signal.SIGINT)
-        out, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-    assert proc.returncode == 130, err
+    code, err = _interrupt_the_cli(path, (0.01,))
+    assert code == 130, err
     rep = json.loads(path.read_text())
     assert rep["interrupted"] is True and 2 <= len(rep["trials"]) < 60
     assert "Traceback" not in err
