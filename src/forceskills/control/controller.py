@@ -488,8 +488,8 @@ class ReactiveForceController:
             raise ConfigError(f"step takes q, v (and evasive_velocity) of shape {n} and a wrench of shape {m}, "
                               f"got q {np.shape(q)}, v {np.shape(v)}, wrench "
                               f"{None if wrench is None else np.shape(wrench)}, evasive_velocity "
-                              f"{None if evasive_velocity is None else np.shape(evasive_velocity)} (a caller's bug: "
-                              "a scalar wrench was spread over every axis)")
+                              f"{None if evasive_velocity is None else np.shape(evasive_velocity)} (a scalar or a "
+                              "shorter wrench is not spread over the axes)")
         if not (all_finite(q) and all_finite(v)):
             return self._nonfinite_input()
         self._q_last[:] = q
