@@ -28,7 +28,7 @@ import numpy as np
 from forceskills.errors import ConfigError
 
 
-def _number(what: str, value: object, *, lo: float = -math.inf, lo_open: bool = False) -> float:
+def check_number(what: str, value: object, *, lo: float = -math.inf, lo_open: bool = False) -> float:
     """``value`` as a finite float (a bool is not a number) not below ``lo``
     (``lo_open``: above it); ConfigError naming ``what`` otherwise. A NaN
     compares false with everything, so every check here is written to fail on it."""
@@ -58,8 +58,8 @@ class Admittance:
     damping: float
 
     def __post_init__(self) -> None:
-        _number("admittance mass", self.mass, lo=0.0, lo_open=True)
-        _number("admittance damping", self.damping, lo=0.0, lo_open=True)
+        check_number("admittance mass", self.mass, lo=0.0, lo_open=True)
+        check_number("admittance damping", self.damping, lo=0.0, lo_open=True)
 
 
 @dataclass(frozen=True)
@@ -90,14 +90,14 @@ class ForceBound:
     def __post_init__(self) -> None:
         # every value finite: a NaN half-width made every row's bound NaN, and the QP dropped the rows
         for k in ("f_min", "f_max", "k_min", "k_max"):
-            _number(f"force bound {k}", getattr(self, k))
-        _number("force bound gamma", self.gamma, lo=0.0, lo_open=True)
-        _number("force bound noise", self.noise, lo=0.0)
+            check_number(f"force bound {k}", getattr(self, k))
+        check_number("force bound gamma", self.gamma, lo=0.0, lo_open=True)
+        check_number("force bound noise", self.noise, lo=0.0)
         me = self.model_error
         if not isinstance(me, (tuple, list)) or len(me) != 2:
             raise ConfigError(f"force bound model_error is two half-widths (on F, on dF/dt), got {me!r}")
-        object.__setattr__(self, "model_error", (_number("force bound model_error[0]", me[0], lo=0.0),
-                                                 _number("force bound model_error[1]", me[1], lo=0.0)))
+        object.__setattr__(self, "model_error", (check_number("force bound model_error[0]", me[0], lo=0.0),
+                                                 check_number("force bound model_error[1]", me[1], lo=0.0)))
         if not (0.0 <= self.f_min < self.f_max):
             raise ConfigError(f"force bound needs 0 <= f_min < f_max, got [{self.f_min}, {self.f_max}]")
         if not (0.0 < self.k_min <= self.k_max):
@@ -109,7 +109,7 @@ class ForceBound:
                 f"force band [{self.f_min}, {self.f_max}] N is narrower than the uncertainty "
                 f"2*(noise + model error) = {2 * (self.noise + self.model_error[0]):.3g} N"
             )
-        if self.soft is not None and not 0 < _number("slack weight rho", self.soft) <= MAX_SLACK_WEIGHT:
+        if self.soft is not None and not 0 < check_number("slack weight rho", self.soft) <= MAX_SLACK_WEIGHT:
             raise ConfigError(f"slack weight rho must be in (0, {MAX_SLACK_WEIGHT:g}], got {self.soft}: above, the "
                               "stage-1 QP is too ill-conditioned to solve in a cycle (a hard bound: no soft)")
 
@@ -135,9 +135,9 @@ class Weights:
     def __post_init__(self) -> None:
         # a negative or non-finite diagonal weight made the cost meaningless (the axis froze, ok=True)
         for k in ("qp", "qv", "qpv"):
-            _number(f"weight {k}", getattr(self, k), lo=0.0)
+            check_number(f"weight {k}", getattr(self, k), lo=0.0)
         for k in ("gp", "gv"):
-            _number(f"weight {k}", getattr(self, k))
+            check_number(f"weight {k}", getattr(self, k))
 
 
 @dataclass(frozen=True)
@@ -151,7 +151,7 @@ class Limits:
 
     def __post_init__(self) -> None:
         for k in ("v_max", "a_max", "j_max"):
-            _number(f"trajectory limit {k}", getattr(self, k), lo=0.0, lo_open=True)
+            check_number(f"trajectory limit {k}", getattr(self, k), lo=0.0, lo_open=True)
 
 
 DEFAULT_LINEAR_LIMITS = Limits(0.25, 1.0, 20.0)
@@ -210,7 +210,7 @@ class AxisCommand:
         if self.mode is Mode.V and self.target is None:
             object.__setattr__(self, "target", 0.0)
         if self.target is not None:
-            object.__setattr__(self, "target", _number("axis target", self.target))
+            object.__setattr__(self, "target", check_number("axis target", self.target))
 
     def with_target(self, target: float | None) -> "AxisCommand":
         return replace(self, target=target)

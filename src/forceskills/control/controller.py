@@ -22,7 +22,6 @@ constraint group that made the problem infeasible is named.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import Mapping, Sequence
@@ -36,6 +35,7 @@ from forceskills.control.commands import (
     AxisCommand,
     Mode,
     Priority,
+    check_number,
 )
 from forceskills.control.constraints import (
     Constraint,
@@ -179,8 +179,7 @@ class ReactiveForceController:
         constraints: Sequence[Constraint] = (),
         priorities: bool = True,
     ) -> None:
-        if isinstance(ts, bool) or not isinstance(ts, (int, float, np.number)) or not (math.isfinite(ts) and ts > 0):
-            raise ConfigError(f"sampling time must be positive and finite, got {ts!r}")
+        check_number("sampling time", ts, lo=0.0, lo_open=True)
         try:
             stage2 = Stage2(stage2)
         except ValueError:
@@ -199,9 +198,7 @@ class ReactiveForceController:
         names = [t.name for t in tasks]
         if len(set(names)) != len(names):
             raise ConfigError(f"task names must be unique, got {names}")
-        if (isinstance(regularization, bool) or not isinstance(regularization, (int, float, np.number))
-                or not (math.isfinite(regularization) and regularization >= 0)):
-            raise ConfigError(f"regularization must be >= 0 and finite, got {regularization!r}")
+        check_number("regularization", regularization, lo=0.0)
         self.robot = robot
         self.tasks = list(tasks)
         self.ts = float(ts)

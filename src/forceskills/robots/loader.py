@@ -253,12 +253,15 @@ def _is_one_dof(model: pin.Model, jid: int) -> bool:
     return model.joints[jid].nq == 1 and model.joints[jid].nv == 1
 
 
+#: what to do about a floating base, in every refusal that meets one
+_WELD_IT = "a floating base cannot be controlled; weld it: remove the free joint"
+
+
 def _floating_hint(floating: Mapping[str, str]) -> str:
     free = sorted(set(floating.values()))
     if not free:
         return ""
-    return (f"; the subtrees of free joints ({', '.join(free)}) are left out: a floating base cannot be "
-            "controlled (weld it: remove the free joint)")
+    return f"; the subtrees of free joints ({', '.join(free)}) are left out: {_WELD_IT}"
 
 
 def _frame(model: pin.Model, where: str, frame: str, floating: Mapping[str, str],
@@ -271,7 +274,7 @@ def _frame(model: pin.Model, where: str, frame: str, floating: Mapping[str, str]
             return f
     if frame in floating:
         raise RobotModelError(f"{where}: frame '{frame}' is on a floating body (free joint '{floating[frame]}'): "
-                              "a floating-base arm cannot be controlled; weld its base (remove the free joint)")
+                              f"{_WELD_IT}")
     names = sorted({f.name for f in model.frames if f.type in (pin.FrameType.BODY, pin.FrameType.OP_FRAME)})
     raise RobotModelError(f"{where}: no frame '{frame}' to use as ee; frames (bodies and sites): "
                           f"{', '.join(names) or 'none'}{_floating_hint(floating)}")
@@ -322,8 +325,8 @@ def _resolve_selection(
     unknown = [j for j in selected if j not in all_joints]
     if unknown:
         gone = [j for j in unknown if j in floating]
-        why = (f" ({', '.join(gone)} under free joint {', '.join(sorted({floating[j] for j in gone}))}: a floating "
-               "base cannot be controlled; weld it: remove the free joint)") if gone else ""
+        why = (f" ({', '.join(gone)} under free joint {', '.join(sorted({floating[j] for j in gone}))}: "
+               f"{_WELD_IT})") if gone else ""
         raise RobotModelError(
             f"robot '{robot}' has no joint(s) {', '.join(unknown)}{why}; joints: {', '.join(all_joints) or 'none'}"
         )

@@ -148,10 +148,10 @@ def read_urdf(path: Path) -> UrdfDescription:
             how = (f"multiplier {mimic.get('multiplier', '1')}, offset {mimic.get('offset', '0')}, URDF <mimic>")
             couplings.setdefault(name, f"mimics '{leader}' ({how})")
             couplings.setdefault(leader, f"is mimicked by '{name}' ({how})")
-    text = ET.tostring(root, encoding="unicode")
     try:
         with _stderr_captured() as printed:
-            model = pin.buildModelFromXML(text) if continuous else pin.buildModelFromUrdf(str(path))
+            model = (pin.buildModelFromXML(ET.tostring(root, encoding="unicode")) if continuous
+                     else pin.buildModelFromUrdf(str(path)))
     except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError; urdfdom prints why
         why = urdfdom_errors(printed.text) or one_line(exc)
         raise RobotModelError(f"cannot load '{path}': Pinocchio cannot read the URDF: {why}") from None

@@ -221,6 +221,14 @@ def check_one_cycle(params: dict[str, Any]) -> None:
         raise ConfigError(f"duration_s {d:g} s is shorter than one control period ({ts:g} s): no cycle would run")
 
 
+def check_before_run(sc: Scenario, params: dict[str, Any]) -> None:
+    """What a run checks of its full parameters before anything is built: one control cycle at least, and
+    the scenario's own ``check`` (its program)."""
+    check_one_cycle(params)
+    if sc.check is not None:
+        sc.check(params)
+
+
 def run_scenario(name: str, params: dict[str, Any] | None = None, options: RunOptions | None = None,
                  outcome_sink: list[ScenarioOutcome] | None = None) -> dict[str, Any]:
     """Run a scenario with a (partial) parameter dict; returns the report.
@@ -240,9 +248,7 @@ def run_scenario(name: str, params: dict[str, Any] | None = None, options: RunOp
                 raise ConfigError(f"{k}: expected a number, got {v!r}") from None
         p.check(v)
         full[k] = v
-    check_one_cycle(full)
-    if sc.check is not None:
-        sc.check(full)
+    check_before_run(sc, full)
     t0 = time.perf_counter()
     out = sc.run(full, options)
     wall = time.perf_counter() - t0

@@ -93,7 +93,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
           + (f", resuming from {args.resume}" if resume is not None else ""), file=sys.stderr)
     result = run_campaign(spec, backend=args.backend, workers=args.workers, address=args.address,
                           report_path=report_path, resume=resume, progress=sys.stderr,
-                          save_every=args.save_every, trial_timeout_s=args.trial_timeout)
+                          save_every=args.save_every, trial_timeout_s=args.trial_timeout, cells_checked=True)
     rep = result.report
     print(format_table(rep, args.success_target))
     errors = [t for t in rep["trials"] if "error" in t]

@@ -58,7 +58,7 @@ def run_campaign(spec: CampaignSpec, *, backend: str = "local", workers: int | N
                  resume: dict[str, Any] | None = None, progress: TextIO | None = None,
                  save_every: int = 5, save_interval_s: float = 10.0,
                  trial_timeout_s: float | None = DEFAULT_TRIAL_TIMEOUT_S,
-                 runner: TrialRunner | None = None) -> CampaignResult:
+                 runner: TrialRunner | None = None, cells_checked: bool = False) -> CampaignResult:
     """Run (or continue) a campaign; returns its report.
 
     ``resume`` is an earlier report of the same campaign: its trials are kept
@@ -68,7 +68,8 @@ def run_campaign(spec: CampaignSpec, *, backend: str = "local", workers: int | N
     after ``trial_timeout_s`` is killed and recorded as failed (``None``:
     no limit; the inline backend has none). A KeyboardInterrupt stops
     scheduling, aborts the runner and returns with ``interrupted=True``.
-    ``runner`` overrides ``backend`` (tests).
+    ``runner`` overrides ``backend`` (tests). ``cells_checked``: the caller ran
+    :func:`~forceskills.analysis.campaign.spec.check_cells` on this spec already.
     """
     if workers is not None and workers < 1:
         raise ConfigError(f"--workers must be at least 1, got {workers}")
@@ -81,7 +82,8 @@ def run_campaign(spec: CampaignSpec, *, backend: str = "local", workers: int | N
     if path is not None:
         check_writable("--report", path)
     all_trials = spec.expand()
-    check_cells(spec, all_trials)
+    if not cells_checked:
+        check_cells(spec, all_trials)
     done: list[dict[str, Any]] = check_resume(spec, resume) if resume is not None else []
     done_keys = {(int(t["cell"]), int(t["trial"])) for t in done}
     todo = deque(s for s in all_trials if (s.cell, s.trial) not in done_keys)

@@ -152,7 +152,7 @@ def check_cells(spec: CampaignSpec, trials: Sequence[TrialSpec]) -> None:
     scenario's ``check``: its program file and text) on the first trial of every
     cell, before any trial runs: a bad program is a one-line ConfigError naming
     the cell, not a campaign of failed trials."""
-    from forceskills.scenarios.registry import check_one_cycle, get_scenario
+    from forceskills.scenarios.registry import check_before_run, get_scenario
 
     sc = get_scenario(spec.scenario)
     checked: set[int] = set()
@@ -161,10 +161,7 @@ def check_cells(spec: CampaignSpec, trials: Sequence[TrialSpec]) -> None:
             continue
         checked.add(t.cell)
         try:
-            full = {**sc.defaults(), **t.params}
-            check_one_cycle(full)
-            if sc.check is not None:
-                sc.check(full)
+            check_before_run(sc, {**sc.defaults(), **t.params})
         except ForceSkillsError as exc:
             cell = spec.cells()[t.cell] if spec.grid else {}
             where = f"cell {t.cell} ({', '.join(f'{k}={v}' for k, v in cell.items())})" if cell else "every trial"
