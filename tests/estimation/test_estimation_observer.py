@@ -290,3 +290,16 @@ def test_a_gap_in_the_samples_holds_the_estimate() -> None:
     for _ in range(300):
         obs.update(q, np.zeros(14), g - tau_ext, 0.004)
     np.testing.assert_allclose(obs.r, tau_ext, atol=1e-6)
+
+
+@pytest.mark.parametrize("block, why", [
+    (WrenchBlock((0, 0, 1), (0, 1, 2, 3)), "twice"),
+    (WrenchBlock((0, 1), (2, 2, 3)), "twice"),
+    (WrenchBlock((0, 1.5), (0, 1, 2)), "integers"),  # type: ignore[arg-type]
+    (WrenchBlock((0, 1), (0, True)), "integers"),  # type: ignore[arg-type]
+])
+def test_a_block_names_each_row_and_column_once_by_its_index(block: WrenchBlock, why: str) -> None:
+    """A repeated row gave a singular A Aᵀ, so NaN for the whole block with no error; a repeated
+    column counted a joint twice; a float index was truncated (1.5 read as row 1)."""
+    with pytest.raises(ConfigError, match=why):
+        WrenchEstimator(6, 7, [block])

@@ -3,6 +3,8 @@ external torque consistent with the residual and that bound (a dead zone per joi
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -71,3 +73,17 @@ def test_observer_output_is_the_dead_zone_of_its_residual() -> None:
     np.testing.assert_allclose(out, plain.r, atol=1e-12)  # plain's output is r itself
     expected = np.sign(tau_ext) * np.maximum(np.abs(tau_ext) - 0.3, 0.0)
     np.testing.assert_allclose(obs.r_ext, expected, atol=1e-9)
+
+
+@pytest.mark.parametrize("kw", [
+    {"viscous": np.array([np.nan, 0.0])},
+    {"coulomb": np.array([0.0, np.inf])},
+    {"v_eps": math.inf},
+    {"v_eps": math.nan},
+])
+def test_non_finite_coefficients_are_refused(kw: dict[str, object]) -> None:
+    """A NaN coefficient made every friction torque, and so the observer's r, NaN (a cell's wrench
+    unknown for ever); an infinite v_eps silently switched the Coulomb term off."""
+    args: dict[str, object] = {"viscous": np.zeros(2), "coulomb": np.zeros(2), "v_eps": 0.01, **kw}
+    with pytest.raises(ConfigError, match="finite"):
+        FrictionModel(**args)  # type: ignore[arg-type]

@@ -128,3 +128,18 @@ def test_component_aliases_and_order() -> None:
     t = PoseTask(PANDA, "tcp", None, "ψ z")
     assert t.components == ("z", "psi")
     assert list(itertools.chain(t.components)) == ["z", "psi"]
+
+
+@pytest.mark.parametrize("joints, why", [([], "at least one"), (["yumi_joint_1_r", "yumi_joint_1_r"], "twice")])
+def test_follower_joints_name_each_joint_once(joints: list[str], why: str) -> None:
+    """No joint at all gave a task whose Jacobian is zero: its axes could never move, every cycle ok."""
+    with pytest.raises(TaskError, match=why):
+        PoseTask(YUMI, "tcp_right", "tcp_left", ("x",), follower_joints=joints)
+
+
+@pytest.mark.parametrize("name", ["rel.z", "my task", " ", "a\tb"])
+def test_a_task_name_has_no_dot_or_space(name: str) -> None:
+    """The axes are named TASK.COMPONENT: a dot or a space in the task's name makes names a program
+    cannot write, or reads as another axis."""
+    with pytest.raises(TaskError, match="task name"):
+        PoseTask(PANDA, "tcp", None, ("x",), name=name)

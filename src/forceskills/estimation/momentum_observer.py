@@ -84,6 +84,10 @@ class FrictionModel:
         self.coulomb = np.asarray(self.coulomb, dtype=float).copy()
         if self.viscous.shape != self.coulomb.shape or self.viscous.ndim != 1:
             raise ConfigError("friction model: viscous and coulomb must be 1-D arrays of equal length")
+        if not (np.all(np.isfinite(self.viscous)) and np.all(np.isfinite(self.coulomb))
+                and isinstance(self.v_eps, (int, float, np.integer, np.floating))
+                and not isinstance(self.v_eps, bool) and math.isfinite(self.v_eps)):
+            raise ConfigError("friction model coefficients and v_eps must be finite numbers")
         if np.any(self.viscous < 0) or np.any(self.coulomb < 0) or not self.v_eps > 0:
             raise ConfigError("friction model coefficients must be >= 0 and v_eps > 0")
         if self.static is not None:

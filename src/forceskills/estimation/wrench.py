@@ -61,6 +61,11 @@ class WrenchEstimator:
         seen: set[int] = set()
         self._blocks: list[_Block] = []
         for b in blocks:
+            for what, idx in (("row", b.rows), ("column", b.columns)):
+                if not all(isinstance(i, (int, np.integer)) and not isinstance(i, bool) for i in idx):
+                    raise ConfigError(f"wrench block {b}: {what} indices must be integers")
+                if len(set(idx)) != len(idx):
+                    raise ConfigError(f"wrench block {b}: a {what} is named twice")
             rows = np.array(b.rows, dtype=int)
             cols = np.array(b.columns, dtype=int)
             if rows.size == 0 or cols.size == 0:

@@ -125,10 +125,18 @@ class PoseTask:
             cols = self.robot.joint_indices(self.robot.groups[self.follower_joints].joint_names)
         else:
             cols = self.robot.joint_indices(list(self.follower_joints))
+        if cols.size == 0:
+            raise TaskError("follower_joints needs at least one joint (none: the task's Jacobian is zero)")
+        if np.unique(cols).size != cols.size:
+            twice = next(j for j in cols if np.count_nonzero(cols == j) > 1)
+            raise TaskError(f"follower_joints names joint '{self.robot.joint_names[twice]}' twice")
         self.columns = np.sort(cols)
         mask = np.ones(n, dtype=bool)
         mask[self.columns] = False
         self._others = np.flatnonzero(mask)
+        if not isinstance(self.name, str) or "." in self.name or any(ch.isspace() for ch in self.name):
+            # the axes are named TASK.COMPONENT (``ReactiveForceController.axis``)
+            raise TaskError(f"a task name has no dot or space (its axes are named TASK.COMPONENT), got {self.name!r}")
         if not self.name:
             rel = f"{self.follower}/{self.leader}" if self.leader else self.follower
             self.name = f"pose[{rel}]"
