@@ -565,15 +565,18 @@ def test_progress_line_counts_and_eta() -> None:
     import io
 
     buf = io.StringIO()
-    bar = Progress(20, done=5, stream=buf)
+    # a resumed campaign's 5 kept trials (4 ok, 1 failed) count like the new ones
+    kept = [{"success": True}] * 4 + [{"success": False, "error": "x"}]
+    bar = Progress(20, kept=kept, stream=buf)
+    assert bar.line().startswith("[ 5/20]  25%  ok 4 failed 1") and "ETA --:--" in bar.line()
     for i in range(10):
         bar.update({"success": i % 3 != 0})
     line = bar.line()
-    assert line.startswith("[15/20]  75%") and "ok 6 failed 4" in line and "ETA" in line
+    assert line.startswith("[15/20]  75%") and "ok 10 failed 5" in line and "ETA" in line
     assert "timeout" not in line
     assert buf.getvalue().count("\n") >= 2  # a line per 10 % when not on a terminal
     bar.update({"success": False, "error": "timeout: ...", "failure": "timeout"})
-    assert "ok 6 failed 5 (1 timeout)" in bar.line()
+    assert "ok 10 failed 6 (1 timeout)" in bar.line()
 
 
 def test_bench_campaign_reports_trials_per_minute(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -953,3 +956,22 @@ def test_a_worker_dies_with_a_campaign_process_that_is_killed(tmp_path: Path) ->
         if proc.poll() is None:
             proc.kill()
             proc.wait(10)
+
+
+@pytest.mark.parametrize("argv, why", [
+    (["--set", "seed=3"], "seed is set by --set"),
+    (["--grid", "seed=3,4"], "seed is a --grid key"),
+])
+def test_trials_that_are_repeats_are_noted(argv: list[str], why: str, capsys: pytest.CaptureFixture[str],
+                                           tmp_path: Path) -> None:
+    """The trials of a cell differ only by the seed a campaign derives: with the seed fixed they repeat."""
+    rc = main(["campaign", "force-bound", *argv, "--set", "duration_s=0.1", "--trials", "2", "--workers", "1",
+               "--report", str(tmp_path / "r.json")])
+    err = capsys.readouterr().err
+    assert rc == 0 and f"note: {why}: the 2 trials of a cell are repeats" in err
+
+
+def test_derived_seeds_are_not_noted(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    rc = main(["campaign", "force-bound", "--set", "duration_s=0.1", "--trials", "2", "--workers", "1",
+               "--report", str(tmp_path / "r.json")])
+    assert rc == 0 and "repeats" not in capsys.readouterr().err

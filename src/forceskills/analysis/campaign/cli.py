@@ -85,9 +85,12 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     check_report_path(report_path, "--report", None if args.report else "--resume" if args.resume else None)
     check_cells(spec, spec.expand())  # the programs, before the first line of the campaign
     n = len(spec.cells()) * spec.trials
-    if spec.trials > 1 and not spec.random and "seed" not in {p.key for p in _params(spec.scenario)}:
-        print(f"note: scenario '{spec.scenario}' has no seed key: the {spec.trials} trials of a cell are repeats",
-              file=sys.stderr)
+    if spec.trials > 1 and not spec.random:
+        why = (f"scenario '{spec.scenario}' has no seed key" if "seed" not in {p.key for p in _params(spec.scenario)}
+               else "seed is set by --set" if "seed" in spec.fixed else "seed is a --grid key" if "seed" in spec.grid
+               else None)
+        if why is not None:  # the trials of a cell differ only by their seed
+            print(f"note: {why}: the {spec.trials} trials of a cell are repeats", file=sys.stderr)
     print(f"campaign {spec.scenario}: {len(spec.cells())} cells x {spec.trials} trials = {n} trials, "
           f"backend {args.backend}, trial timeout {args.trial_timeout:g} s"
           + (f", resuming from {args.resume}" if resume is not None else ""), file=sys.stderr)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from typing import Any, TextIO
 
 from forceskills.analysis.campaign.records import TrialFailure, failure_of
@@ -13,16 +14,21 @@ class Progress:
 
     On a terminal it redraws one line; otherwise it prints a line at every
     10 % (and at the end). Failed trials that timed out are counted apart
-    (``failed 3 (1 timeout)``).
+    (``failed 3 (1 timeout)``). ``kept``: the trials a resumed campaign
+    kept, counted in ok and failed like the new ones (the ETA is from the new
+    ones alone).
     """
 
-    def __init__(self, total: int, done: int = 0, stream: TextIO | None = None, label: str = ""):
+    def __init__(self, total: int, kept: Sequence[dict[str, Any]] = (), stream: TextIO | None = None,
+                 label: str = ""):
         self.total = total
-        self.start_done = done
-        self.done = done
+        self.start_done = len(kept)
+        self.done = 0
         self.ok = 0
         self.failed = 0
         self.timeouts = 0
+        for record in kept:
+            self._count(record)
         self.label = label
         self.stream = stream
         self.t0 = time.monotonic()
@@ -31,6 +37,10 @@ class Progress:
         self._last_draw = 0.0
 
     def update(self, record: dict[str, Any]) -> None:
+        self._count(record)
+        self.draw()
+
+    def _count(self, record: dict[str, Any]) -> None:
         self.done += 1
         if record.get("success"):
             self.ok += 1
@@ -38,7 +48,6 @@ class Progress:
             self.failed += 1
             if failure_of(record) is TrialFailure.TIMEOUT:
                 self.timeouts += 1
-        self.draw()
 
     def line(self) -> str:
         w = len(str(self.total))

@@ -96,7 +96,7 @@ def run_campaign(spec: CampaignSpec, *, backend: str = "local", workers: int | N
                             "finished": None}
     if resume is not None:
         meta["resumed"] = [*old_meta.get("resumed", []), now_iso()]
-    bar = Progress(len(all_trials), len(done), progress, label=f"{spec.scenario} ")
+    bar = Progress(len(all_trials), done, progress, label=f"{spec.scenario} ")
 
     def save(interrupted: bool) -> dict[str, Any]:
         rep = build_report(spec, done, meta, interrupted)
