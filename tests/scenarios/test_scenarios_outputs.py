@@ -178,3 +178,13 @@ def test_any_output_path_is_accepted_or_refused_in_one_line(tmp_path: Path, name
         assert "\n" not in str(exc) and str(exc).startswith("--report: ")
     else:
         assert got.suffix.lower() == ".json" and got.parent.is_dir() and not got.is_dir()
+
+
+@pytest.mark.parametrize("n", [3, 10, 11, 20])
+def test_every_state_of_a_run_plot_has_its_own_colour(n: int) -> None:
+    """tab10 alone repeated its colours from the 11th state on (a program of 12 states had two pairs alike)."""
+    pytest.importorskip("matplotlib")
+    from forceskills.analysis.plots import state_colours
+
+    colours = state_colours([f"s{i}" for i in range(n)])
+    assert len(colours) == n and len(set(colours.values())) == n

@@ -21,6 +21,12 @@ def _pyplot() -> Any:
     return plt
 
 
+def state_colours(states: Sequence[str]) -> dict[str, Any]:
+    """A colour per state: tab10 up to 10 states, tab20 up to 20 (they repeat only past 20)."""
+    cmap = _pyplot().get_cmap("tab10" if len(states) <= 10 else "tab20")
+    return {s: cmap(i % cmap.N) for i, s in enumerate(states)}
+
+
 def state_bands(trace: Sequence[dict[str, Any]], t_end: float) -> list[tuple[float, float, str]]:
     """(t0, t1, state) intervals from a trace of (t, state, reason) entries."""
     bands = []
@@ -45,8 +51,7 @@ def plot_run(path: str | Path, report: dict[str, Any], series: dict[str, np.ndar
     fig, axes = plt.subplots(len(groups), 1, figsize=(9, 2.3 * len(groups) + 0.6), sharex=True, squeeze=False)
     bands = state_bands(report.get("trace", []), float(t[-1]))
     states = sorted({b[2] for b in bands})
-    cmap = plt.get_cmap("tab10")
-    colours = {s: cmap(i % 10) for i, s in enumerate(states)}
+    colours = state_colours(states)
     for ax, group in zip(axes[:, 0], groups):
         for t0, t1, s in bands:
             ax.axvspan(t0, t1, color=colours[s], alpha=0.10, lw=0)
