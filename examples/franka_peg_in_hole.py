@@ -15,12 +15,13 @@ force. Exit status: 0 inserted (or the program succeeded on a real arm),
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
 from pathlib import Path
 
 from forceskills.drivers.franka.setup import build_peg_cell, run_program
-from forceskills.errors import ForceSkillsError
+from forceskills.errors import ConfigError, ForceSkillsError
 from forceskills.hal import LinkFailure
 from forceskills.skills import load_program
 
@@ -28,9 +29,16 @@ PROGRAM = Path(__file__).resolve().parent / "plunger_insertion.task"
 
 
 def _params(argv: list[str]) -> dict[str, object]:
+    """KEY=VALUE arguments, each value as JSON when it parses (numbers, lists, true/false), else a word."""
     out: dict[str, object] = {"robot": "franky-sim", "host": "auto"}
+    given: set[str] = set()
     for a in argv:
-        key, _, val = a.partition("=")
+        key, eq, val = a.partition("=")
+        if not key or not eq:
+            raise ConfigError(f"arguments are KEY=VALUE, got '{a}'")
+        if key in given:
+            raise ConfigError(f"{key} is given twice")
+        given.add(key)
         try:
             out[key] = json.loads(val)
         except ValueError:
@@ -42,18 +50,25 @@ def _params(argv: list[str]) -> dict[str, object]:
 
 def main(argv: list[str]) -> int:
     try:
+        program = load_program(PROGRAM)
         setup = build_peg_cell(_params(argv))
     except (LinkFailure, ForceSkillsError) as exc:
         print(f"forceskills: error: {exc}", file=sys.stderr)
         return 2
-    with setup:
-        program = load_program(PROGRAM)
-        t0 = time.monotonic()
-        result, fault = run_program(program, setup.cell(), max_time_s=30.0)
-        wall = time.monotonic() - t0
-        truth = setup.truth.truth() if setup.truth is not None else None
-        setup.robot.close()
-        stats = setup.robot.stats()
+    try:
+        with setup:  # closing brakes the arm to rest, whatever ends the run
+            t0 = time.monotonic()
+            result, fault = run_program(program, setup.cell(), max_time_s=30.0)
+            wall = time.monotonic() - t0
+            truth = setup.truth.truth() if setup.truth is not None else None
+            setup.robot.close()
+            stats = setup.robot.stats()
+    except KeyboardInterrupt:
+        print("forceskills: interrupted (the driver was closed, which brakes the arm)", file=sys.stderr)
+        return 130
+    except (LinkFailure, ForceSkillsError) as exc:  # e.g. the program needs a part this cell lacks
+        print(f"forceskills: error: {exc}", file=sys.stderr)
+        return 2
     for e in result.trace:
         print(f"  {e['t']:7.3f} s  {e['state']:<10} {e['reason']}")
     print(f"final state: {result.final_state} ({result.cycles} cycles, {result.time:.2f} s robot time, "
@@ -65,9 +80,14 @@ def main(argv: list[str]) -> int:
     print("  controller work per period (ms):", json.dumps(s["controller_work"]))
     if truth is not None:
         keys = ("inserted", "insertion_depth_mm", "depth_at_release_mm", "peak_force_N", "lateral_offset_mm")
-        print("franky-sim truth:", json.dumps({k: truth[k] for k in keys}))
+        # strict JSON: a depth not measured (no release) is null, not NaN
+        print("franky-sim truth:", json.dumps({k: _finite_or_none(truth[k]) for k in keys}))
         return 0 if truth["inserted"] and result.success else 1
     return 0 if result.success else 1
+
+
+def _finite_or_none(x: object) -> object:
+    return None if isinstance(x, float) and not math.isfinite(x) else x
 
 
 if __name__ == "__main__":

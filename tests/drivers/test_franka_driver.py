@@ -7,7 +7,9 @@ the fake in place of pylibfranka: an ideal robot at 1 kHz of the wall clock.
 from __future__ import annotations
 
 import math
+import re
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -115,6 +117,54 @@ def test_low_success_rate_aborts_at_the_threshold() -> None:
     assert m.health.fault == "communication" and "0.50 under the threshold 0.90" in m.health.detail
 
 
+def test_after_a_low_success_rate_close_brakes_to_rest_on_the_live_link() -> None:
+    """The link is alive: close() lets the session brake to rest and finish the motion. It gave the
+    session 50 ms, meant for a lost link, and killed it braking from 0.8 rad/s (its figures lost)."""
+    r = _robot("fake:rate@200", min_success_rate=0.9)
+    try:
+        m, _ = _sine(r, 60, amp=0.1, w=8.0)  # 0.8 rad/s on joint 1 at the fault
+        assert m.health.fault == "communication"
+    finally:
+        r.close()
+    s = r.stats()
+    assert s.ticks > 300 and s.tick_work.get("n", 0) == s.ticks  # braking from 0.8 rad/s takes > 0.1 s
+
+
+def test_a_garbled_first_state_starts_no_motion() -> None:
+    """The first state's q_d is where the stream starts and holds: a NaN there went on the wire."""
+    with pytest.raises(LinkFailure, match="first state is not finite") as e:
+        _robot("fake:nan_qd")
+    assert "\n" not in str(e.value)
+
+
+def test_a_reference_of_the_wrong_shape_is_a_fault_not_an_exception() -> None:
+    r = _robot()
+    try:
+        m = r.read()
+        r.write(m.q[:6].copy(), np.zeros(6))
+        assert r.health.fault == "reference" and "wrong shape" in r.health.detail
+    finally:
+        r.close()
+
+
+@pytest.mark.parametrize("kw, needle", [
+    ({"joint_impedance": (math.nan,) * 7}, "joint_impedance"),
+    ({"joint_impedance": (-1.0,) + (3000.0,) * 6}, "joint_impedance"),
+    ({"joint_impedance": (3000.0,) * 6}, "joint_impedance"),
+    ({"collision_thresholds": ((20.0,) * 7, (math.inf,) * 6)}, "collision_thresholds"),
+    ({"link_timeout_s": math.inf}, "link_timeout_s"),
+    ({"link_timeout_s": 1e10}, "link_timeout_s"),
+    ({"latency_ticks": 1.9}, "latency_ticks"),
+    ({"min_success_rate": math.nan}, "min_success_rate"),
+    ({"max_coast_s": -1.0}, "max_coast_s"),
+])
+def test_a_configuration_that_could_reach_the_wire_wrong_is_refused(kw: dict[str, object], needle: str) -> None:
+    """A NaN joint impedance went to set_joint_impedance (seven NaN doubles in the UDP packet); an
+    infinite link timeout raised OverflowError inside read(); 1.9 latency ticks ran as 1."""
+    with pytest.raises(ConfigError, match=needle):
+        FrankaConfig(backend=FAKE, **kw).check()  # type: ignore[arg-type]
+
+
 @pytest.mark.parametrize("bad", ["nan", "limit", "speed"])
 def test_bad_reference_is_never_sent_and_the_arm_holds(bad: str) -> None:
     r = _robot()
@@ -157,3 +207,41 @@ def test_close_twice_and_nothing_left_running() -> None:
     r.close()
     r.close()
     assert r._proc.poll() is not None  # the I/O process has ended
+
+
+@pytest.mark.parametrize("params, needle", [
+    ({"rate_hz": 10}, "rate_hz must be a number in [250, 1000]"),  # the program's admittance needs Ts < 6.7 ms
+    ({"rate_hz": "abc"}, "rate_hz"),
+    ({"observer_gain": "abc"}, "observer_gain"),
+    ({"x_offset_mm": math.nan}, "x_offset_mm"),
+    ({"clearance_mm": -1}, "clearance_mm"),
+    ({"link_timeout_s": math.inf}, "link_timeout_s"),
+    ({"latency_ticks": 1.9}, "latency_ticks"),
+    ({"joint_impedance": [math.nan] * 7}, "joint_impedance"),
+    ({"joint_impedance": 5}, "joint_impedance"),
+    ({"sim_kp": [1]}, "sim_kp"),
+    ({"start_offset_deg": [1, 2]}, "start_offset_deg"),
+    ({"gripper": "no"}, "gripper must be true or false"),
+    ({"realtime": "maybe"}, "realtime"),
+    ({"host": "0.0.0.0"}, "loopback"),
+    ({"foo": 1}, "unknown keys"),
+])
+def test_the_peg_cell_s_parameters_are_checked_before_anything_starts(params: dict[str, object],
+                                                                        needle: str) -> None:
+    """Each was a traceback after franky-sim and the session had started, or ran silently wrong
+    (rate_hz=10: the peg ended 490 mm beside the hole; gripper="no" used the gripper)."""
+    from forceskills.drivers.franka.setup import build_peg_cell
+
+    with pytest.raises(ConfigError, match=re.escape(needle)):
+        build_peg_cell(params)
+
+
+def test_the_example_refuses_a_key_given_twice_and_a_bare_word(capsys: pytest.CaptureFixture[str]) -> None:
+    import runpy
+
+    example = runpy.run_path(str(Path(__file__).parents[2] / "examples" / "franka_peg_in_hole.py"))
+    for argv, needle in ((["rate_hz=250", "rate_hz=500"], "rate_hz is given twice"),
+                         (["rate_hz"], "arguments are KEY=VALUE"), (["rate_hz=abc"], "rate_hz")):
+        assert example["main"](argv) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("forceskills: error:") and needle in err and err.count("\n") == 1

@@ -10,10 +10,14 @@ string selects what goes wrong::
     "fake:reflex@N"         ControlException naming a reflex at tick N
     "fake:silent@N"         the robot stops sending states at tick N
     "fake:rate@N"           control_command_success_rate drops to 0.5 at tick N
+    "fake:nan_qd"           the first state's q_d is NaN (a garbled packet)
+
+``writeOnce`` refuses a non-finite command as libfranka does (``ValueError``).
 """
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -94,9 +98,13 @@ class _Control:
         rate = 0.5 if self.scenario == "rate" and self.tick >= self.at else 1.0
         st = RobotState(self.q, self.tick * 1e-3, rate)
         st.dq = list(self.v)
+        if self.scenario == "nan_qd" and self.tick == 1:
+            st.q_d = [math.nan] * 7
         return st, Duration(1e-3)
 
     def writeOnce(self, cmd: JointPositions) -> None:  # noqa: N802
+        if not all(math.isfinite(x) for x in cmd.q):  # libfranka's own check
+            raise ValueError("Commanding value is infinite or NaN.")
         self.v = [(a - b) / 1e-3 for a, b in zip(cmd.q, self.q)]
         self.q = list(cmd.q)
         self.commands.append(list(cmd.q))

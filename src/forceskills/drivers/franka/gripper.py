@@ -187,5 +187,8 @@ def _serve(host: str, cfg: dict[str, Any], cmd: Connection, out: Connection) -> 
 
 
 if __name__ == "__main__":  # FrankaGripper starts this module as its process
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # it ends when FrankaGripper's pipe closes (Ctrl-C: io_loop)
     _serve(sys.argv[1], json.loads(sys.argv[2]), Connection(int(sys.argv[3]), writable=False),
            Connection(int(sys.argv[4]), readable=False))

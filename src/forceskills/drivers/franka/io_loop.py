@@ -246,7 +246,7 @@ class _Loop:
         np.subtract(self.stream.p, q0, out=self.delta0)
         self.blend_start = seq * self.N + self.L + self.offset
         big = float(np.max(np.abs(self.delta0)))
-        if big > self.start_tolerance:
+        if not big <= self.start_tolerance:  # a NaN is never within it
             self._set_fault("reference", f"the controller starts {big:.4f} rad away from the robot's commanded "
                             f"position (tolerance {self.start_tolerance:g} rad)")
             self._brake()
@@ -489,6 +489,11 @@ def main(host: str, cfg: dict[str, Any], cmd_conn: Any, out_conn: Any) -> None:
             robot.set_joint_impedance(list(cfg["joint_impedance"]))
         ctrl = robot.start_joint_position_control(lib.ControllerMode.JointImpedance)
         st, _ = ctrl.readOnce()
+        # the stream starts from q_d and holds there: a garbled first state would put its NaN on the
+        # wire (nothing is written: libfranka's own timeout stops the arm, which has not moved yet)
+        if not (np.all(np.isfinite(np.asarray(st.q_d, dtype=float)))
+                and np.all(np.isfinite(np.asarray(st.q, dtype=float)))):
+            raise ValueError("the robot's first state is not finite (q or q_d): no motion started")
     except Exception as exc:  # noqa: BLE001 - every set-up failure is one line to the driver
         out["kind"] = wire.LINK
         out.set_text("fault", "communication")
@@ -513,8 +518,13 @@ def main(host: str, cfg: dict[str, Any], cmd_conn: Any, out_conn: Any) -> None:
 
 if __name__ == "__main__":  # the driver starts this module as its I/O process
     import os
+    import signal
     import sys
     from multiprocessing.connection import Connection
+
+    # Ctrl-C reaches the whole process group: this loop brakes when the driver's pipe closes (the
+    # driver's close(), or the controller's process ending), not in the middle of readOnce
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     _host, _cfg, _cmd_fd, _out_fd = sys.argv[1], json.loads(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
     os.set_blocking(_out_fd, False)

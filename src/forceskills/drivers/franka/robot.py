@@ -83,12 +83,55 @@ class FrankaConfig:
     #: the module standing in for pylibfranka (tests only)
     backend: str | None = None
 
+    def check(self) -> tuple[int, int]:
+        """Every field within its range (ConfigError naming it): (ticks per period N, latency ticks L).
+        Nothing reaches libfranka that it would refuse mid-run or send as a NaN."""
+        N = self.ticks_per_period()
+        lat = self.latency_ticks
+        if lat is not None and (isinstance(lat, bool) or not isinstance(lat, (int, np.integer))):
+            raise ConfigError(f"latency_ticks must be a whole number of ticks, got {lat!r}")
+        L = max(N, 3) if lat is None else int(lat)
+        if not 1 <= L <= max(N, 20):
+            raise ConfigError(f"latency_ticks must be within 1..{max(N, 20)}, got {lat}")
+        if self.limits not in LIMITS:
+            raise ConfigError(f"unknown joint limits '{self.limits}' (valid: {', '.join(LIMITS)})")
+        if self.realtime not in ("enforce", "ignore"):
+            raise ConfigError(f"realtime must be 'enforce' or 'ignore', got '{self.realtime}'")
+        for name, lo, hi, lo_open in (("min_success_rate", 0.0, 1.0, False), ("link_timeout_s", 0.0, 10.0, True),
+                                      ("connect_timeout_s", 0.0, 600.0, True), ("max_coast_s", 0.0, 1.0, True),
+                                      ("max_backlog_s", 0.0, 1.0, True), ("warmup_s", 0.0, 60.0, False),
+                                      ("q_margin", 0.0, 0.5, False)):
+            v = getattr(self, name)
+            ok = isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) \
+                and (lo < v if lo_open else lo <= v) and v <= hi
+            if not ok:
+                raise ConfigError(f"{name} must be a number in {'(' if lo_open else '['}{lo:g}, {hi:g}], got {v!r}")
+        if self.joint_impedance is not None:
+            _check_vector("joint_impedance (N·m/rad)", self.joint_impedance, 7, positive=True)
+        if self.collision_thresholds is not None:
+            ct = self.collision_thresholds
+            if not (isinstance(ct, (tuple, list)) and len(ct) == 2):
+                raise ConfigError("collision_thresholds must be (7 joint torques, 6 wrench components)")
+            _check_vector("collision_thresholds' torques (N·m)", ct[0], 7, positive=True)
+            _check_vector("collision_thresholds' forces (N, N·m)", ct[1], 6, positive=True)
+        return N, L
+
     def ticks_per_period(self) -> int:
         r = float(self.rate_hz)
         n = 1000.0 / r if r > 0 else float("nan")
         if not (r > 0 and abs(n - round(n)) < 1e-9 and 1 <= round(n) <= 100):
             raise ConfigError(f"rate_hz must divide the robot's 1000 Hz, got {self.rate_hz}")
         return int(round(n))
+
+
+def _check_vector(name: str, values: Any, n: int, positive: bool = False) -> None:
+    """``values``: ``n`` finite numbers (each > 0 if ``positive``), else a ConfigError naming ``name``."""
+    try:
+        a = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be {n} numbers, got {values!r}") from None
+    if a.shape != (n,) or not np.all(np.isfinite(a)) or (positive and not np.all(a > 0)):
+        raise ConfigError(f"{name} must be {n} finite numbers{' > 0' if positive else ''}, got {values!r}")
 
 
 @dataclass
@@ -123,16 +166,7 @@ class FrankaRobot:
 
     def __init__(self, host: str, joint_names: tuple[str, ...] | list[str], config: FrankaConfig | None = None) -> None:
         cfg = config or FrankaConfig()
-        N = cfg.ticks_per_period()
-        L = max(N, 3) if cfg.latency_ticks is None else int(cfg.latency_ticks)
-        if not 1 <= L <= max(N, 20):
-            raise ConfigError(f"latency_ticks must be within 1..{max(N, 20)}, got {cfg.latency_ticks}")
-        if cfg.limits not in LIMITS:
-            raise ConfigError(f"unknown joint limits '{cfg.limits}' (valid: {', '.join(LIMITS)})")
-        if cfg.realtime not in ("enforce", "ignore"):
-            raise ConfigError(f"realtime must be 'enforce' or 'ignore', got '{cfg.realtime}'")
-        if not (0.0 <= cfg.min_success_rate <= 1.0 and cfg.link_timeout_s > 0 and cfg.connect_timeout_s > 0):
-            raise ConfigError("min_success_rate must be within [0, 1], the timeouts positive")
+        N, L = cfg.check()
         if len(joint_names) != 7:
             raise ConfigError(f"a Franka arm has 7 joints, got {len(joint_names)} names")
         self.host = str(host)
@@ -157,6 +191,7 @@ class FrankaRobot:
         self._t_read = 0.0
         self._closed = False
         self._lost = False
+        self._stop_sent = False
         self._streaming = False
         self._synced = False
         self._nread = array.array("i", [0])
@@ -166,7 +201,9 @@ class FrankaRobot:
         self._stats: dict[str, Any] | None = None
         io_cfg = {"ticks_per_period": N, "latency_ticks": L, "limits": cfg.limits, "realtime": cfg.realtime,
                   "min_success_rate": cfg.min_success_rate, "max_coast_s": cfg.max_coast_s, "q_margin": cfg.q_margin,
-                  "joint_impedance": cfg.joint_impedance, "collision_thresholds": cfg.collision_thresholds,
+                  "joint_impedance": None if cfg.joint_impedance is None else [float(x) for x in cfg.joint_impedance],
+                  "collision_thresholds": None if cfg.collision_thresholds is None else
+                  [[float(x) for x in part] for part in cfg.collision_thresholds],
                   "backend": cfg.backend}
         # a plain child process (not multiprocessing's spawn, which re-imports the caller's __main__)
         cmd_r, cmd_w = os.pipe()
@@ -322,11 +359,23 @@ class FrankaRobot:
         h = self.health
         c = self._cmd
         if h.fault:
+            if not self._stop_sent:  # a fault this side found (timing): the I/O loop brakes now, not
+                self._stop_sent = True  # after coasting max_coast_s without references
+                c["kind"] = wire.STOP
+                try:
+                    self._cmd_w.send_bytes(c.buf)
+                except (BlockingIOError, EOFError, OSError):
+                    pass
             return
-        why = self._check.position_velocity(q_ref, v_ref)
+        if getattr(q_ref, "shape", None) != (7,) or getattr(v_ref, "shape", None) != (7,):
+            why = (f"a reference of the wrong shape (q {getattr(q_ref, 'shape', None)}, "
+                   f"v {getattr(v_ref, 'shape', None)}; 7 joints)")
+        else:
+            why = self._check.position_velocity(q_ref, v_ref)
         try:
             if why:
                 h.fault, h.detail = "reference", f"refused reference: {why}"
+                self._stop_sent = True
                 c["kind"] = wire.STOP
                 self._cmd_w.send_bytes(c.buf)
                 return
@@ -351,7 +400,7 @@ class FrankaRobot:
         if self._closed:
             return
         self._closed = True
-        if self.health.fault == "communication":
+        if self._lost:  # not any communication fault: a low success rate still has a link to brake on
             timeout = min(timeout, LOST_LINK_CLOSE_S)
         try:
             c = self._cmd

@@ -46,6 +46,63 @@ FRANKA_JOINT_IMPEDANCE = (3000.0, 3000.0, 3000.0, 2500.0, 2500.0, 2000.0, 2000.0
 START_OFFSET_DEG = (6.0, 4.0, 0.0, 4.0, 0.0, -3.0, 0.0)
 
 
+#: the numeric keys of :func:`build_peg_cell`: (lowest, highest, whether the lowest is excluded);
+#: the offsets and the clearance as the simulated cells' (``forceskills scenarios``), the rate
+#: where the shipped program's admittance is stable (D < 2M/Ts: Ts < 6.7 ms)
+NUMBER_RANGES: dict[str, tuple[float, float, bool]] = {
+    "rate_hz": (250.0, 1000.0, False), "observer_gain": (0.0, 1000.0, True),
+    "x_offset_mm": (-20.0, 20.0, False), "y_offset_mm": (-20.0, 20.0, False),
+    "phi_offset_deg": (-20.0, 20.0, False), "theta_offset_deg": (-20.0, 20.0, False),
+    "clearance_mm": (0.05, 2.0, False), "min_success_rate": (0.0, 1.0, False),
+    "link_timeout_s": (0.0, 10.0, True), "sim_damping_ratio": (0.0, 10.0, True), "resync_rad": (0.0, 1.0, True),
+}
+#: the keys that take 7 numbers, one per joint (positive: > 0), and each one's largest magnitude
+VECTOR_KEYS: dict[str, tuple[bool, float]] = {"start_offset_deg": (False, 30.0), "sim_kp": (True, 1e5),
+                                              "joint_impedance": (True, 1e5)}
+#: the keys that take one word, and their words
+CHOICES = {"robot": ("franky-sim", "franka"), "wrench": ("sensorless", "robot_estimate"),
+           "realtime": ("ignore", "enforce"), "sim_servo": ("impedance", "franky"), "sim_tau_j": ("link", "applied")}
+
+
+def check_params(p: Mapping[str, Any]) -> None:
+    """Every key of :func:`build_peg_cell` of its type and in its range, before anything starts
+    (a ConfigError naming the key: one line, never a traceback after franky-sim or the arm's session
+    is up, never a NaN or a truncated value that reaches the robot)."""
+    unknown = set(p) - set(FRANKA_PARAMS)
+    if unknown:
+        raise ConfigError(f"robot={p.get('robot', 'franky-sim')}: unknown keys {sorted(unknown)}; "
+                          f"valid: {', '.join(FRANKA_PARAMS)}")
+    for key, words in CHOICES.items():
+        if key in p and p[key] not in words:
+            raise ConfigError(f"{key} must be one of {', '.join(words)}, got {p[key]!r}")
+    for key, (lo, hi, lo_open) in NUMBER_RANGES.items():
+        if key not in p:
+            continue
+        v = p[key]
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and (lo < v if lo_open else lo <= v) and v <= hi
+        if not ok:
+            raise ConfigError(f"{key} must be a number in {'(' if lo_open else '['}{lo:g}, {hi:g}], got {v!r}")
+    if "latency_ticks" in p and p["latency_ticks"] is not None and (
+            isinstance(p["latency_ticks"], bool) or not isinstance(p["latency_ticks"], int)):
+        raise ConfigError(f"latency_ticks must be a whole number of ticks, got {p['latency_ticks']!r}")
+    for key, (positive, biggest) in VECTOR_KEYS.items():
+        if key not in p or (key == "joint_impedance" and not p[key]):
+            continue
+        v = p[key]
+        good = isinstance(v, (list, tuple)) and len(v) == 7 and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and abs(x) <= biggest
+            and (x > 0 or not positive) for x in v)
+        if not good:
+            raise ConfigError(f"{key} must be 7 numbers{' > 0' if positive else ''} of at most {biggest:g}, got {v!r}")
+    if "gripper" in p and not isinstance(p["gripper"], bool):
+        raise ConfigError(f"gripper must be true or false, got {p['gripper']!r}")
+    if "host" in p and not (isinstance(p["host"], str) and p["host"]):
+        raise ConfigError(f"host must be an address, got {p['host']!r}")
+    if p.get("robot", "franky-sim") == "franky-sim" and p.get("host", "auto") != "auto" \
+            and not str(p["host"]).startswith("127."):
+        raise ConfigError(f"franky-sim listens on loopback only (127.x.x.x or auto), got host {p['host']!r}")
+
+
 class PegPoses:
     """``appr_ins``: the peg's tip ``gap`` above the hole's rim, with the run's offsets (the Panda cell's)."""
 
@@ -134,17 +191,11 @@ class FrankaPegSetup:
 def build_peg_cell(params: Mapping[str, Any] | None = None) -> FrankaPegSetup:
     """The Franka peg-in-hole cell from parameters (:data:`FRANKA_PARAMS`); raises ConfigError or LinkFailure."""
     p = dict(params or {})
-    unknown = set(p) - set(FRANKA_PARAMS)
-    if unknown:
-        raise ConfigError(f"robot=franka: unknown keys {sorted(unknown)}; valid: {', '.join(FRANKA_PARAMS)}")
+    check_params(p)
     kind = str(p.get("robot", "franky-sim"))
-    if kind not in ("franky-sim", "franka"):
-        raise ConfigError(f"robot must be 'franky-sim' or 'franka', got '{kind}'")
     if kind == "franka" and "host" not in p:
         raise ConfigError("robot=franka needs host=ADDRESS (the arm's FCI address)")
     wrench_kind = str(p.get("wrench", "sensorless"))
-    if wrench_kind not in ("sensorless", "robot_estimate"):
-        raise ConfigError(f"wrench must be 'sensorless' or 'robot_estimate', got '{wrench_kind}'")
     g = PegGeometry(clearance=float(p.get("clearance_mm", 0.3)))
     model, T_hole = fr3_peg_model(g)
     rate = float(p.get("rate_hz", 250.0))
@@ -176,8 +227,9 @@ def build_peg_cell(params: Mapping[str, Any] | None = None) -> FrankaPegSetup:
     robot = gripper = None
     try:
         robot = FrankaRobot(host, model.joint_names, cfg)
-        if bool(p.get("gripper", True)):
-            gripper = FrankaGripper(host, GripperConfig())
+        if p.get("gripper", True):
+            # a grasp succeeds at the peg's width ± 5 mm: closed on nothing (1.6 mm) it fails, not 0 ± 80 mm
+            gripper = FrankaGripper(host, GripperConfig(grasp_width=2 * g.peg_radius * MM, epsilon=0.005))
     except BaseException:
         if robot is not None:
             robot.close()
