@@ -131,6 +131,13 @@ def test_no_torque_stream_refuses_the_force_guarded_program_before_motion(capsys
     assert err.startswith("forceskills: error:") and "needs a wrench" in err and "\n" not in err
 
 
+def test_port_0_for_a_real_yumi_is_refused(capsys) -> None:
+    """It bound ports the OS chose, which no UdpUc device could know, waited, then said 'ports 0 and 0'."""
+    assert main(["run", "pipette", "--set", "robot=egm", "--set", "host=127.0.0.2", "--set", "egm_ports=0,0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("forceskills: error: egm_ports:") and "\n" not in err
+
+
 def test_no_yumi_at_the_address_is_one_line_and_exit_2(capsys) -> None:
     import socket
 

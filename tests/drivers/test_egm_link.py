@@ -440,3 +440,69 @@ def test_sensorless_wrench_runs_on_the_streamed_torques_as_on_the_direct_ones() 
     assert np.isfinite(r_n).all() and np.isfinite(mu_n).all()
     np.testing.assert_allclose(r_n, r_d, atol=1e-4)
     np.testing.assert_allclose(mu_n, mu_d, atol=1e-3)
+
+
+@pytest.mark.parametrize("faults", [{"silent_left": ((100, 150),)}, {"nan_feedback": tuple(range(100, 250))}])
+def test_one_arm_silent_while_the_other_goes_on_is_a_communication_fault(faults: dict) -> None:
+    """Real time: the left arm sends nothing (or only NaN feedback) from tick 100 while the right arm goes on.
+    read() returned on the right arm's samples and the left arm's last q and v were reported for ever
+    (a full run passed while the left arm's robot-side session timed out). Now: the left arm is named
+    within the 50 ms timeout, and every reply after it is the hold."""
+    with _link({"mode": "transparent", "clock": "realtime", "record": True, "faults": FaultPlan(**faults)},
+               {"max_misses_per_100": 100, "max_consecutive_misses": 10_000}) as (drv, fake):
+        faults_seen, k_fault = [], None
+        for k in range(240):
+            m = drv.read()
+            faults_seen.append(m.health.fault)
+            drv.write(m.q, np.zeros(14))
+            if m.health.fault and k_fault is None:
+                k_fault = k
+        detail = drv.health.detail
+    assert k_fault is not None and drv.health.fault == "communication" and "left arm" in detail, detail
+    assert 100 <= k_fault <= 100 + 60  # 50 ms = 12.4 ticks; a loaded machine reads late
+    assert not drv.health.connected
+
+
+def test_close_answers_the_next_datagram_with_a_hold() -> None:
+    """After read-write-close the robot kept the last reference with its speed until its CommTimeout:
+    close() answered only a datagram already queued."""
+    with _link({"mode": "transparent", "clock": "realtime", "record": True}) as (drv, fake):
+        for _ in range(20):
+            m = drv.read()
+            drv.write(m.q, np.full(14, 0.1))
+        drv.close()
+        time.sleep(0.05)
+        st = fake.stats()
+    assert st["left"]["last_ref_speed"] == 0.0 and st["right"]["last_ref_speed"] == 0.0, st
+
+
+def test_a_position_measured_beyond_the_range_is_held_not_pulled_across_it() -> None:
+    """The model's range and the robot's measured position disagree by more than max_deviation_rad: the
+    clamp's interval was empty (lo > hi) and np.clip gave hi: a hold became a 0.2 rad step."""
+    q0 = Q0.copy()
+    q0[1] = ROBOT.q_max[1] + 0.2
+    with _link({"mode": "transparent", "record": True}, plant=KinematicYuMi(q0)) as (drv, fake):
+        m = drv.read()
+        drv.write(m.q.copy(), np.zeros(14))
+        drv.read()
+        q_log = np.array(fake.q_log)
+    assert abs(q_log[-1][1] - q0[1]) < 1e-9
+
+
+def test_a_port_in_use_is_a_one_line_link_failure() -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+        with pytest.raises(LinkFailure, match="Address already in use|cannot listen"):
+            EgmYuMi(EgmConfig(host="127.0.0.1", ports=(port, 0)), ROBOT, connect=False)
+
+
+def test_a_session_restart_before_the_first_command_is_a_resync() -> None:
+    """docs/egm.md: before the first command a new EGM session is a resync; it was a session_restart fault
+    whenever connect() had returned."""
+    plan = FaultPlan(restarts=((20, 5),))
+    with _link({"mode": "transparent", "clock": "realtime", "faults": plan}) as (drv, fake):
+        drv.hold(0.3)  # about 75 ticks answered with holds: the restart at tick 20 comes and goes
+        m = drv.read()
+        fault, restarts = m.health.fault, drv.stats()["left"]["restarts"]
+    assert restarts == 1 and fault == "", fault

@@ -146,6 +146,9 @@ def test_wrong_type_and_nan_feedback_are_refused() -> None:
     q[2] = math.nan
     with pytest.raises(BadDatagram, match="non-finite"):
         decode_robot(proto.EgmRobot(), encode_robot(proto.EgmRobot(), 1, 0, q), RobotSample())
+    q[2] = 1e306  # finite, but no joint turns that far: its velocity was inf, its reply clamped to q_max
+    with pytest.raises(BadDatagram, match="implausible"):
+        decode_robot(proto.EgmRobot(), encode_robot(proto.EgmRobot(), 1, 0, q), RobotSample())
     six = egm_pb2.EgmRobot()
     six.header.mtype = 2
     six.feedBack.joints.joints.extend([0.0] * 6)  # a 6-axis robot: no 7th axis
@@ -299,6 +302,10 @@ def test_rapid_templates_ship_and_carry_the_settings_that_keep_a_session() -> No
 @pytest.mark.parametrize("kwargs", [
     {"ports": (6511, 6511)}, {"ports": (6511, 70000)}, {"torque_port": 6511}, {"timeout_s": 0.0},
     {"period": float("nan")}, {"max_misses_per_100": 101}, {"torque_clock": "gps"}, {"torque_wait_s": -1.0},
+    # a NaN pair wait spun read() for ever once an arm went silent; the clamps may be tightened, not opened
+    {"pair_wait_s": float("nan")}, {"pair_wait_s": -1.0}, {"pair_wait_s": 1e9}, {"torque_wait_s": float("nan")},
+    {"reply_deadline_s": float("nan")}, {"reply_deadline_s": -1.0}, {"speed_limit_scale": 50.0},
+    {"max_deviation_rad": 100.0},
 ])
 def test_bad_driver_settings_are_config_errors(kwargs: dict) -> None:
     from forceskills.drivers.abb_egm.config import EgmConfig
@@ -332,6 +339,7 @@ def test_bad_fake_settings_are_one_line_errors(capsys) -> None:
     (["--side-port", "-1"], "the side-channel port must be in [0, 65535], got -1"),
     (["--host", "no-such-host.invalid"], "cannot use the host 'no-such-host.invalid'"),
     (["--ticks", "0"], "ticks must be at least 1, got 0"),
+    (["--seed", "-1"], "seed must be a whole number >= 0, got -1"),
     (["--nan-feedback", "-5"], "nan_feedback ticks must be >= 0"),
     (["--q0", *["0"] * 13, "nan"], "--q0 must be finite"),
     (["--stats", "stats.txt"], "--stats: '.txt' is not a known extension"),

@@ -361,6 +361,8 @@ def _ports(text: str) -> tuple[int, int]:
         a, b = (int(x) for x in str(text).split(","))
     except ValueError:
         raise ConfigError(f"egm_ports: expected LEFT,RIGHT (two UDP ports), got '{text}'") from None
+    if not (1 <= a <= 65535 and 1 <= b <= 65535):  # 0 would bind a port the robot's UdpUc devices cannot know
+        raise ConfigError(f"egm_ports: the robot's UdpUc devices send to fixed ports in 1..65535, got '{text}'")
     return a, b
 
 

@@ -58,6 +58,10 @@ class RobotSample:
     planned: np.ndarray = field(default_factory=lambda: np.full(7, np.nan))
 
 
+#: a joint position beyond this (rad) is not a reading: the YuMi's joints turn at most ±168.5° (2.94 rad)
+MAX_JOINT_RAD = 2.0 * math.pi
+
+
 class BadDatagram(Exception):
     """A datagram that is not a usable EgmRobot (raised inside the decoder only; the driver counts it)."""
 
@@ -67,7 +71,8 @@ def decode_robot(msg, data, out: RobotSample, require_data_type: bool = True) ->
 
     Unusable: undecodable bytes, missing required fields, a header whose
     ``mtype`` is not DATA (``require_data_type``), fewer than 6 joints or no
-    external joint, or a non-finite position.
+    external joint, or a position that is not finite or beyond ``MAX_JOINT_RAD`` (no YuMi joint turns
+    further than ±168.5°: a reading of 1e306 rad is garbage, and its velocity would be infinite).
     """
     try:
         msg.ParseFromString(data)
@@ -82,6 +87,8 @@ def decode_robot(msg, data, out: RobotSample, require_data_type: bool = True) ->
     chain_from_egm(joints, ext, out.q)
     if not np.isfinite(out.q).all():
         raise BadDatagram("non-finite feedback")
+    if np.abs(out.q).max() > MAX_JOINT_RAD:
+        raise BadDatagram("implausible feedback")
     if fb.HasField("time"):
         out.time_us = int(fb.time.sec) * 1_000_000 + int(fb.time.usec)
     else:

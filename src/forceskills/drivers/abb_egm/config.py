@@ -12,6 +12,8 @@ ROBOT_PERIOD = 0.004032
 #: the UDP ports of the two arms' UdpUc devices in common YuMi set-ups
 DEFAULT_PORTS = (6511, 6512)
 DEFAULT_TORQUE_PORT = 6515
+#: the largest max_deviation_rad (15°): the robot's speed correction is k times the deviation
+MAX_DEVIATION_RAD = math.radians(15.0)
 #: replies remembered per arm for the reference echo
 ECHO_HISTORY = 32
 
@@ -76,8 +78,24 @@ class EgmConfig:
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v > 0):
                 raise ConfigError(f"{name} must be positive, got {v}")
-        if self.torque_wait_s < 0:
-            raise ConfigError(f"torque_wait_s must be >= 0, got {self.torque_wait_s}")
+        # a NaN pair wait made read() spin for ever once one arm went silent (the lockstep clock waits
+        # longer than a period on purpose: docs/egm.md)
+        for name in ("torque_wait_s", "pair_wait_s"):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, (int, float)) and 0 <= v <= self.timeout_s):
+                raise ConfigError(f"{name} must be within [0, timeout_s = {self.timeout_s:g}] s, got {v}")
+        if self.reply_deadline_s is not None and not (isinstance(self.reply_deadline_s, (int, float))
+                                                      and 0 < self.reply_deadline_s <= self.timeout_s):
+            raise ConfigError(f"reply_deadline_s must be within (0, timeout_s = {self.timeout_s:g}] s, got "
+                              f"{self.reply_deadline_s}")
+        # the clamps are the last line of defence: they may be tightened, not opened
+        if self.speed_limit_scale > 1.0:
+            raise ConfigError(f"speed_limit_scale must be within (0, 1], got {self.speed_limit_scale}")
+        if self.max_deviation_rad > MAX_DEVIATION_RAD:
+            raise ConfigError(f"max_deviation_rad must be within (0, {MAX_DEVIATION_RAD:.4f}] rad (15°), got "
+                              f"{self.max_deviation_rad}")
+        if self.period > 0.1 or self.timeout_s > 10.0 or self.connect_timeout_s > 600.0:
+            raise ConfigError("period must be at most 0.1 s, timeout_s 10 s, connect_timeout_s 600 s")
         if not 0 <= self.max_misses_per_100 <= 100 or self.max_consecutive_misses < 1:
             raise ConfigError("max_misses_per_100 must be in 0..100 and max_consecutive_misses >= 1")
         if self.echo_max_age is not None and not 1 <= int(self.echo_max_age) <= ECHO_HISTORY:

@@ -85,12 +85,16 @@ class _Arm:
     echo_age: int = 0
     max_echo_age: int = 0
     bad: dict = field(default_factory=lambda: {"undecodable": 0, "wrong type": 0, "no 7-axis feedback": 0,
-                                               "non-finite feedback": 0})
+                                               "non-finite feedback": 0, "implausible feedback": 0})
 
     def ready(self) -> bool:
         s = self.sample
         return (self.has_sample and s.motors_on and s.mci_state == proto.MCI_RUNNING
                 and s.rapid_state in (proto.RAPID_RUNNING, proto.RAPID_UNDEFINED))
+
+
+#: how long close() waits for an arm's next datagram to answer it with a hold (robot periods)
+CLOSE_WAIT_PERIODS = 3
 
 
 class EgmYuMi:
@@ -104,6 +108,7 @@ class EgmYuMi:
 
     def __init__(self, config: EgmConfig | None = None, robot_model=None, connect: bool = True) -> None:
         self.config = cfg = config or EgmConfig()
+        self._closed = False  # first: a failed bind below calls close()
         if robot_model is None:
             from forceskills.robots import load_robot
 
@@ -150,6 +155,7 @@ class EgmYuMi:
         self._zero7 = np.zeros(7)
         self._lo = np.zeros(7)
         self._hi = np.zeros(7)
+        self._lim = np.zeros(7)
         self._origin_us: int | None = None
         self._vel_epoch_us: int | None = None
         self._time_shift = 0.0
@@ -173,7 +179,6 @@ class EgmYuMi:
         self._echo_work = np.zeros(7)
         self._lat = np.zeros(_LATENCY_RING)
         self._nlat = 0
-        self._closed = False
         if connect:
             self.connect()
 
@@ -218,6 +223,11 @@ class EgmYuMi:
     def _connect_failure(self) -> str:
         seen = [a.name for a in self._arms if a.has_sample]
         cfg = self.config
+        dropped = {k: v for a in self._arms for k, v in a.bad.items() if v}
+        if not seen and dropped:
+            reasons = ", ".join(f"{v} {k}" for k, v in dropped.items())
+            return (f"EGM datagrams came on UDP ports {cfg.ports[0]} (left) and {cfg.ports[1]} (right), but none "
+                    f"was usable within {cfg.connect_timeout_s:g} s ({reasons})")
         if not seen:
             return (f"no EGM datagram from the YuMi on UDP ports {cfg.ports[0]} (left) and {cfg.ports[1]} (right) "
                     f"within {cfg.connect_timeout_s:g} s: check the UdpUc devices' remote address and that "
@@ -300,7 +310,7 @@ class EgmYuMi:
             arm.torque.reset()
         arm.torque_prev_us = None
         self._origin_us = None  # re-anchor the time axis, kept monotonic by _time_shift
-        if self.started:
+        if self.armed:  # before the first command: a resync (docs/egm.md)
             self._set_fault("session_restart", f"the {arm.name} arm's EGM session restarted "
                                                f"(seqno {arm.scratch.seqno} from {arm.channel.addr})")
 
@@ -428,6 +438,7 @@ class EgmYuMi:
     def _supervise(self) -> None:
         cfg = self.config
         h = self.health
+        now = time.monotonic()
         rate = 1.0
         lost = late = 0
         motors = True
@@ -439,7 +450,13 @@ class EgmYuMi:
             motors = motors and arm.has_sample and arm.sample.motors_on
             if not self.started or h.fault:
                 continue
-            if not self.armed:
+            if now - arm.last_rx_mono > cfg.timeout_s:
+                # this arm alone silent (or only bad or stale datagrams from it) while the other arm
+                # keeps read() returning: its robot-side session would time out unnoticed
+                self.health.connected = False
+                self._set_fault("communication", f"no usable EGM datagram from the {arm.name} arm for "
+                                                 f"{(now - arm.last_rx_mono) * 1e3:.0f} ms")
+            elif not self.armed:
                 pass
             elif sup.consecutive >= cfg.max_consecutive_misses:
                 self._set_fault("communication", f"{sup.consecutive} consecutive ticks of the {arm.name} arm "
@@ -504,6 +521,10 @@ class EgmYuMi:
         """Answer each datagram accepted by the last :meth:`read` once: the references (clamped), or the
         hold position and zero speed when faulted or given anything non-finite."""
         hold = bool(self.health.fault) or not self.started
+        if not hold and (getattr(q_ref, "shape", None) != (14,) or getattr(v_ref, "shape", None) != (14,)):
+            self._set_fault("nonfinite_reference", f"a reference of the wrong shape (q {getattr(q_ref, 'shape', None)}"
+                                                   f", v {getattr(v_ref, 'shape', None)}; 14 joints)")
+            hold = True
         if self.started and not self.armed:
             self.armed = True
             for arm in self._arms:
@@ -526,10 +547,16 @@ class EgmYuMi:
         around the measured position (the robot's speed correction is k times that deviation)."""
         i = arm.index
         dev = self.config.max_deviation_rad
-        np.subtract(arm.sample.q, dev, out=self._lo)
-        np.add(arm.sample.q, dev, out=self._hi)
-        np.maximum(self._lo, self._q_min[i], out=self._lo)
-        np.minimum(self._hi, self._q_max[i], out=self._hi)
+        q_meas, lim = arm.sample.q, self._lim
+        # the range widened to the measured position: an arm measured outside the model's range (a
+        # model that disagrees with the robot) may stay or move back, never be pulled across the range
+        # by more than max_deviation_rad (lo > hi made np.clip return hi: a step of 0.2 rad and more)
+        np.minimum(self._q_min[i], q_meas, out=lim)
+        np.subtract(q_meas, dev, out=self._lo)
+        np.maximum(self._lo, lim, out=self._lo)
+        np.maximum(self._q_max[i], q_meas, out=lim)
+        np.add(q_meas, dev, out=self._hi)
+        np.minimum(self._hi, lim, out=self._hi)
         np.clip(q, self._lo, self._hi, out=self._q_ref)
         np.clip(v, -self._v_lim[i], self._v_lim[i], out=self._v_ref)
         if not (np.array_equal(self._q_ref, q) and np.array_equal(self._v_ref, v)):
@@ -582,19 +609,35 @@ class EgmYuMi:
                     self._answer(arm, arm.hold, self._zero7)
 
     def close(self) -> None:
-        """Answer any datagram still queued with a hold (zero speed), then close the sockets; the robot keeps
-        that last reference until its ``\\CommTimeout`` ends the session. Safe to call twice."""
+        """Answer each arm's next datagram with a hold (zero speed), then close the sockets; the robot keeps
+        that last reference until its ``\\CommTimeout`` ends the session. After a write() the arm's next
+        datagram is waited for (up to ``CLOSE_WAIT_PERIODS`` periods, not after a lost link): without it
+        the robot kept the last reference *with its speed*. Safe to call twice."""
         if self._closed:
             return
         self._closed = True
+        waiting = []
         for arm in self._arms:
             try:
                 if arm.has_sample:
                     arm.hold[:] = arm.sample.q if not self.health.fault else arm.hold
                     if self._take(arm) or arm.pending:
                         self._answer(arm, arm.hold, self._zero7)
+                    elif self.health.connected and arm.seq_out > 0:
+                        waiting.append(arm)
             except OSError:
                 pass
+        end = time.monotonic() + CLOSE_WAIT_PERIODS * self.period
+        try:
+            while waiting and time.monotonic() < end:
+                for fd, _ev in self._poll.poll(max(1, int((end - time.monotonic()) * 1000))):
+                    arm = self._fd_arm[fd]
+                    if arm in waiting and self._take(arm):
+                        self._answer(arm, arm.hold, self._zero7)
+                        waiting.remove(arm)
+        except OSError:
+            pass
+        for arm in self._arms:
             arm.channel.close()
         if self._torque is not None:
             self._torque.close()

@@ -318,6 +318,8 @@ class FakeYuMi:
                 arm.motors_on, arm.rapid, arm.mci = False, proto.RAPID_STOPPED, proto.MCI_STOPPED
             elif arm.down_until > k:
                 continue  # RAPID stopped: the UdpUc device sends nothing
+            if arm.name == "left" and f._in(f.silent_left, k):
+                continue  # this arm's device sends nothing this tick
             q = np.array(m.q[arm.index])
             if k in f.nan_feedback and arm.name == "left":
                 q[0] = math.nan
@@ -577,7 +579,9 @@ class FakeYuMi:
         for a in self.arms:
             out[a.name] = {"sent": a.sent, "replies": a.replies, "replies_bad": a.replies_bad,
                            "replies_dropped": a.replies_dropped, "nonfinite_received": a.nonfinite_received,
-                           "sessions": a.sessions, "mci": a.mci, "ended_by": a.ended_by}
+                           "sessions": a.sessions, "mci": a.mci, "ended_by": a.ended_by,
+                           # the speed of the reference the robot keeps now (the last reply's)
+                           "last_ref_speed": float(np.abs(a.ref.v).max()) if a.has_ref else None}
         return out
 
     def __enter__(self) -> FakeYuMi:

@@ -42,6 +42,8 @@ class FaultPlan:
     corrupt: float = 0.0
     #: every EgmRobot reaches the PC this many ticks late (a constant transport delay)
     delay_to_pc_ticks: int = 0
+    #: (first tick, ticks): the left arm alone sends nothing (its UdpUc device silent), the right arm goes on
+    silent_left: tuple = ()
     #: ticks at which the left arm's feedback carries a NaN
     nan_feedback: tuple = ()
     #: ticks at which the left arm sends garbage and the right arm a wrong-type datagram, instead of their data
@@ -69,6 +71,9 @@ class FaultPlan:
         self.bursts_to_robot = _spans(self.bursts_to_robot)
         self.outages = _spans(self.outages)
         self.restarts = _spans(self.restarts)
+        self.silent_left = _spans(self.silent_left)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise ConfigError(f"seed must be a whole number >= 0, got {self.seed}")
         self.nan_feedback = tuple(int(t) for t in self.nan_feedback)
         self.garbage = tuple(int(t) for t in self.garbage)
         for name in ("nan_feedback", "garbage"):
