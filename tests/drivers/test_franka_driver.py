@@ -245,3 +245,37 @@ def test_the_example_refuses_a_key_given_twice_and_a_bare_word(capsys: pytest.Ca
         assert example["main"](argv) == 2
         err = capsys.readouterr().err
         assert err.startswith("forceskills: error:") and needle in err and err.count("\n") == 1
+
+
+def test_a_brake_near_a_position_limit_stops_inside_it_without_a_step() -> None:
+    """Joint 2 at 1 rad/s toward its lower limit, then a NaN reference 0.1 rad before it. The smoothstep
+    brake (half the acceleration limit) needs about 0.15 rad: it ran past the limit, where the tracker's
+    check froze the command (a velocity step: accelerations of 270 rad/s², jerks of 277 000 rad/s³ went
+    to writeOnce). Now the joint stops alone at a higher deceleration, inside the limit, within the
+    jerk limit."""
+    from forceskills.drivers.franka.limits import FR3
+
+    r = _robot()
+    q_lo = FR3.q_min[1]
+    try:
+        m = r.read()
+        q = m.q.copy()
+        v = np.zeros(7)
+        for k in range(1, 2000):
+            m = r.read()
+            if m.health.fault:
+                break
+            if q[1] < q_lo + 0.1:
+                r.write(np.full(7, math.nan), np.zeros(7))
+                continue
+            v[1] = -min(1.0, 4.0 * r.period * k)
+            q = q + v * r.period
+            r.write(q, v)
+        for _ in range(100):  # the brake's periods
+            m = r.read()
+        assert r.health.fault == "reference" and m.q[1] >= q_lo
+    finally:
+        r.close()
+    s = r.stats()
+    assert s.brake_overrun_rad == 0.0
+    assert s.max_jerk <= 0.95 * FR3.j_max[1] * (1 + 1e-6), s.max_jerk

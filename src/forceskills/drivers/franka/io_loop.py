@@ -143,6 +143,9 @@ class _Loop:
         self.last_v = np.zeros(7)
         self.last_a = np.zeros(7)
         self.sent = np.zeros(7)
+        #: the velocity and acceleration of the positions sent (finite differences at the tick)
+        self.wire_v = np.zeros(7)
+        self.wire_a = np.zeros(7)
         self.max_jerk = 0.0
         self.fault = ""
         self.detail = ""
@@ -156,6 +159,8 @@ class _Loop:
         self.blend_start = 0
         self.blend_ticks = max(1, int(round(float(cfg.get("blend_s", 0.5)) * 1000)))
         self.start_tolerance = float(cfg.get("start_tolerance", 0.01))
+        #: how far past a position limit the brake ends when it cannot stop in time (rad; 0: it can)
+        self.brake_overrun = 0.0
 
     # -------------------------------------------------------------- reporting
     def _fill(self, st: Any) -> None:
@@ -207,9 +212,18 @@ class _Loop:
         self._send()
 
     def _brake(self) -> None:
+        """To rest within the position limits: a joint that would pass one stops alone at a higher
+        deceleration (up to the tracker's limits, which then send the brake as planned); one that
+        cannot stop in time even so brakes at the limits and is reported (``brake_overrun_rad``)."""
         if self.mode == RUN:
             self.mode = BRAKE
-            self.stream.plan_brake(self.a_brake)
+            s, lim = self.stream, self.limiter
+            s.plan_brake(self.a_brake, q_min=self.check.q_lo, q_max=self.check.q_hi, a_limit=lim.a_max,
+                         j_limit=lim.j_max)
+            if s.brake_joint >= 0:
+                self.brake_overrun = s.brake_overrun
+                self._set_fault("reference", f"joint {s.brake_joint + 1} cannot stop before its position "
+                                f"limit: the brake ends {s.brake_overrun:.4f} rad past it")
 
     # -------------------------------------------------------------- commands
     def _commands(self) -> None:
@@ -400,17 +414,30 @@ class _Loop:
             self._set_fault("reference", f"the references ask for more than the joint limits allow: "
                             f"{lim.deviation:.4f} rad behind them")
             self._brake()
-        np.abs(lim.j, out=self.tmp)
-        j = float(self.tmp.max())
-        if j > self.max_jerk:
-            self.max_jerk = j
         why = self.check.position_velocity(lim.p, lim.v)
+        if why and self.mode != RUN and self.brake_overrun > 0.0 and np.all(np.isfinite(lim.p)):
+            # a brake that cannot stop before a position limit: let it finish at the acceleration and
+            # jerk limits (the arm's own limit reflex acts); freezing here is a velocity step
+            why = ""
         if why:  # the tracker itself would leave the limits: hold where it is (and say why)
             lim.p[:] = self.sent
             lim.v[:] = 0.0
             lim.a[:] = 0.0
             self._set_fault("reference", f"refused command: {why}")
             self._brake()
+        # the jerk of what goes on the wire (the robot's finite differences), the hold above included
+        wv, wa, t = self.wire_v, self.wire_a, self.tmp
+        np.subtract(lim.p, self.sent, out=t)
+        t /= 1e-3
+        np.subtract(t, wv, out=wv)  # Δv
+        wv /= 1e-3  # a_new
+        np.subtract(wv, wa, out=wa)  # Δa
+        np.abs(wa, out=wa)
+        j = float(wa.max()) / 1e-3
+        if j > self.max_jerk and self.n > 2:  # the first ticks start from rest by definition
+            self.max_jerk = j
+        wa[:] = wv  # a_new
+        wv[:] = t  # v_new
         self.sent[:] = lim.p
         cmd = self.lib.JointPositions(lim.p.tolist())
         if self.closing and self.mode == HOLD:
@@ -471,7 +498,8 @@ class _Loop:
         return {"ticks": self.n, "missed_ticks": self.missed, "late_periods": self.late, "overdue": self.overdue,
                 "lowest_success_rate": self.min_seen_rate, "max_jerk": self.max_jerk,
                 "limiter_ticks": self.limiter.saturated, "dropped_records": self.dropped,
-                "max_state_gap_ticks": self.max_gap, "tick_work": self.work.summary(), "fault": self.fault,
+                "max_state_gap_ticks": self.max_gap, "tick_work": self.work.summary(),
+                "brake_overrun_rad": self.brake_overrun, "fault": self.fault,
                 "detail": self.detail}
 
 

@@ -150,6 +150,8 @@ class FrankaStats:
     dropped_records: int = 0
     limiter_ticks: int = 0
     max_state_gap_ticks: int = 0
+    #: how far past a position limit a brake had to end (rad; 0: every brake stopped inside)
+    brake_overrun_rad: float = 0.0
     fault: str = ""
     detail: str = ""
 
@@ -446,7 +448,7 @@ class FrankaRobot:
                         missed_ticks=self.health.packets_lost, lowest_success_rate=self.health.command_success_rate)
         if self._stats:
             for k in ("ticks", "missed_ticks", "late_periods", "overdue", "lowest_success_rate", "max_jerk",
-                      "tick_work", "dropped_records", "limiter_ticks", "max_state_gap_ticks"):
+                      "tick_work", "dropped_records", "limiter_ticks", "max_state_gap_ticks", "brake_overrun_rad"):
                 setattr(s, k, self._stats.get(k, getattr(s, k)))
             if not s.fault and self._stats.get("fault"):
                 s.fault, s.detail = self._stats["fault"], self._stats.get("detail", "")
