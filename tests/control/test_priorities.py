@@ -197,6 +197,15 @@ def test_unreachable_is_slowed_along_its_line_and_ends_at_rest(robot: str) -> No
     assert m["progress_m"] > 0.2 and m["scaled_cycles"] > 0  # it went as far as it could
 
 
+@pytest.mark.xfail(strict=True, reason="known defect (docs/controller.md, Limits): since ALONG_REST_DAMPING "
+                   "the Panda's diagonal stalls on its line, then sets off 147 mm off it after the stall is released")
+def test_the_panda_diagonal_comes_to_rest_on_its_line() -> None:
+    """Came to rest 0.07 mm off its line before c6b3b78 (found by bisection at issue 15's stop 29)."""
+    r = run_scenario("unreachable", {"robot": "panda", "dir_y": 1.0})
+    m = r["metrics"]
+    assert m["path_deviation_mm"] < 1.0 and m["final_speed"] < 1e-3, m
+
+
 def test_unreachable_rejects_a_zero_direction() -> None:
     with pytest.raises(ConfigError, match="must not all be zero"):
         run_scenario("unreachable", {"dir_x": 0.0})
