@@ -125,7 +125,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "campaign",
         help="run a scenario over a parameter grid / random samples in parallel and aggregate success maps",
         description="Run SCENARIO over the cartesian product of the --grid values (cells), --trials times per "
-                    "cell, with --random keys sampled per trial; aggregate per cell with 95%% confidence "
+                    "cell, with --random keys sampled per trial; aggregate per cell with 95 % confidence "
                     "intervals. See docs/campaigns.md.")
     c.add_argument("scenario", help="scenario name (see `forceskills scenarios`)")
     c.add_argument("--grid", action="append", metavar="KEY=v1,v2,...", help="a grid key and its values")
