@@ -18,7 +18,9 @@ import sys
 from typing import Any
 
 #: metrics and report keys that measure the machine, not the run
-WALL_CLOCK = {"real_time_factor", "wall_time_s", "cell_timing", "controller", "video", "snapshots"}
+WALL_CLOCK = {"real_time_factor", "wall_time_s", "cell_timing", "controller", "video", "snapshots",
+              # what produced the report (commit, versions): it differs between a before and an after
+              "software"}
 
 
 def _num_equal(a: float, b: float, rtol: float) -> bool:

@@ -326,6 +326,9 @@ def test_resume_completes_a_truncated_report_keeping_the_old_trials(local_run: t
     for t in kept:
         t["marker"] = "from the first run"
     part["trials"], part["interrupted"] = kept, True
+    # the first run's code was another commit: the resume keeps it and records its own
+    first_software = {**part["campaign"]["software"], "commit": "0" * 40}
+    part["campaign"]["software"] = first_software
     path = tmp_path / "part.json"
     path.write_text(json.dumps(part))
     rc = main(["campaign", "force-bound", *args.split(), "--workers", "2", "--resume", str(path)])
@@ -334,6 +337,8 @@ def test_resume_completes_a_truncated_report_keeping_the_old_trials(local_run: t
     rep = json.loads(path.read_text())  # written back to the --resume file
     assert rep["interrupted"] is False and len(rep["trials"]) == 8 and rep["complete"]
     assert rep["campaign"]["started"] == full["campaign"]["started"] and len(rep["campaign"]["resumed"]) == 1
+    assert rep["campaign"]["software"] == first_software
+    assert rep["campaign"]["software_resumed"] == [full["campaign"]["software"]]
     by_key = {(t["cell"], t["trial"]): t for t in rep["trials"]}
     for t in kept:  # untouched, byte for byte
         assert by_key[(t["cell"], t["trial"])] == t

@@ -268,7 +268,10 @@ def bench_mink(n: int) -> dict[str, Any]:
 
 
 def run_bench(n: int = 5000) -> dict[str, Any]:
-    report: dict[str, Any] = {"machine": {"python": platform.python_version(), "processor": platform.machine()}}
+    from forceskills.provenance import software
+
+    report: dict[str, Any] = {"machine": {"python": platform.python_version(), "processor": platform.machine()},
+                              "software": software()}
     print(f"benchmarking {n} cycles each (single arm, dual arm, mink; interleaved in {ROUNDS} rounds)...",
           flush=True)
     made = [("single_arm", single_arm_bench()), ("dual_arm", dual_arm_bench())]

@@ -103,7 +103,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print_summary(report)
     out = sink[0]
     if args.report:
-        Path(args.report).write_text(report_json(report))
+        from forceskills.provenance import software
+
+        # the code and packages that produced it (a stored report's numbers may not come back otherwise)
+        Path(args.report).write_text(report_json({**report, "software": software()}))
         print(f"  report written to {args.report}")
     if args.log:
         import numpy as np

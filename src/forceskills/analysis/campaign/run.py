@@ -20,6 +20,7 @@ from forceskills.analysis.campaign.runner import DEFAULT_TRIAL_TIMEOUT_S, Inline
 from forceskills.analysis.campaign.spec import CampaignSpec, check_cells
 from forceskills.errors import ConfigError
 from forceskills.output_paths import check_writable
+from forceskills.provenance import software
 
 #: the backends :func:`make_runner` knows (``inline`` is for tests and debugging, not on the CLI)
 BACKENDS = ("local", "ray", "inline")
@@ -94,8 +95,12 @@ def run_campaign(spec: CampaignSpec, *, backend: str = "local", workers: int | N
     meta: dict[str, Any] = {"backend": backend, "workers": n_workers, "address": address,
                             "trial_timeout_s": trial_timeout_s, "started": old_meta.get("started") or now_iso(),
                             "finished": None}
+    # the code and packages of the run (and of each resume that ran on others: trials of two versions)
+    meta["software"] = old_meta.get("software") or software()
     if resume is not None:
         meta["resumed"] = [*old_meta.get("resumed", []), now_iso()]
+        if software() != meta["software"]:
+            meta["software_resumed"] = [*old_meta.get("software_resumed", []), software()]
     bar = Progress(len(all_trials), done, progress, label=f"{spec.scenario} ")
 
     def save(interrupted: bool) -> dict[str, Any]:
