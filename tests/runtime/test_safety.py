@@ -256,3 +256,88 @@ def test_a_rejected_trajectory_is_a_flagged_cycle() -> None:
 
 def test_fault_kinds_are_named() -> None:
     assert {f.value for f in FaultKind} == {"", "measurement", "wrench_unknown", "communication", "robot", "gripper"}
+
+
+# ------------------------------------------------------------------ a driver that misbehaves (issue 15, stop 29)
+class Misbehaving(Corrupting):
+    """From cycle 30 on: ``how`` names what the driver does wrong."""
+
+    def __init__(self, robot, how: str) -> None:  # type: ignore[no-untyped-def]
+        super().__init__(robot, bad=set())
+        self.how, self.frozen = how, None
+
+    def read(self) -> Measurement:
+        meas = self.robot.read()
+        k = self.k
+        self.k += 1
+        if k < 30:
+            return meas
+        if self.how == "raise_read":
+            raise OSError("socket read failed")
+        m = self.m
+        m.q[:], m.v[:], m.time, m.health = meas.q, meas.v, meas.time, meas.health
+        if self.how == "stale":  # the same sample again and again
+            if self.frozen is None:
+                self.frozen = Measurement(q=meas.q.copy(), v=meas.v.copy(), time=meas.time, health=Health())
+            return self.frozen
+        if self.how == "time_back":
+            m.time = meas.time - 1.0
+        elif self.how == "time_nan":
+            m.time = math.nan
+        elif self.how == "offset":  # a lasting jump of the reported q (a slipped encoder)
+            m.q[0] += 0.1
+        elif self.how == "float32":
+            return Measurement(q=meas.q.astype(np.float32), v=meas.v.astype(np.float32), time=meas.time,
+                               health=Health())
+        elif self.how == "motors_off":
+            m.health = Health(motors_on=False)
+        elif self.how == "reflex":
+            m.health = Health(fault="joint_torque_limit", detail="joint 4: 87 Nm")
+        return m
+
+    def write(self, q: np.ndarray, v: np.ndarray) -> None:
+        if self.how == "raise_write" and self.k >= 30:
+            raise OSError("socket write failed")
+        super().write(q, v)
+
+
+@pytest.mark.parametrize("how, fault, needle", [
+    # each ended in `done` (a stale sample, a clock run back or NaN: nothing looked at the time; a lasting
+    # jump: one bad sample, then the jumped q was the new reference and the command stepped 0.5 rad)
+    ("stale", "measurement", "a stale sample: its time"),
+    ("time_back", "measurement", "a stale sample: its time"),
+    ("time_nan", "measurement", "a stale sample: its time nan s"),
+    ("offset", "measurement", "q̇ inconsistent with the change of q"),
+    # float32 arrays compiled the check's kernel inside the loop (0.5 s on a cold cache)
+    ("float32", "measurement", "a sample of the wrong type"),
+    # an exception left run() with no failure state
+    ("raise_read", "communication", "the driver's read() raised OSError: socket read failed"),
+    ("raise_write", "communication", "the driver's write() raised OSError: socket write failed"),
+    # motors off was "communication", a reflex lost its name when it had a detail
+    ("motors_off", "robot", "robot: motors off"),
+    ("reflex", "robot", "robot: joint_torque_limit: joint 4: 87 Nm"),
+])
+def test_a_misbehaving_driver_ends_the_program_in_a_named_failure(how: str, fault: str, needle: str) -> None:
+    ctrl = _controller()
+    sim = make_kinematic_cell(ctrl, Q0)
+    bad = Misbehaving(sim.plant, how)
+    sim.cell.robot = bad
+    res = run(_program(), sim.cell, 2.0)
+    assert not res.success and res.final_state == "failed" and res.fault == fault, res.trace[-1]
+    assert needle in res.trace[-1]["reason"], res.trace[-1]["reason"]
+    assert res.time < 0.2 and res.kernels_compiled_in_loop == 0
+    assert all(np.isfinite(q).all() and np.isfinite(v).all() for q, v in bad.sent)
+    # nothing stepped: the command never moved a joint faster than its speed limit between two writes
+    steps = [np.abs(b[0] - a[0]).max() / TS for a, b in zip(bad.sent, bad.sent[1:])]
+    assert max(steps) <= ROBOT.v_max.max() * (1 + 1e-9)
+
+
+def test_a_short_dropout_while_moving_still_rides_through() -> None:
+    """Judged against the last good sample over the periods between, a moving arm's next sample after
+    three bad ones is consistent: the run goes on (it did before, with no test across the gap)."""
+    ctrl = _controller()
+    sim = make_kinematic_cell(ctrl, Q0)
+    cor = Corrupting(sim.plant, bad={40, 41, 42})
+    sim.cell.robot = cor
+    res = run(_program(), sim.cell, 0.6)
+    assert res.success and res.held_cycles == 3 and sim.cell.bad_samples == 3

@@ -41,8 +41,11 @@ def test_measurement_verdicts_agree(seed: int) -> None:
         qs, vs = _spoil(rng, q, 1.0), _spoil(rng, v, 10.0)
         tau = None if rng.integers(2) else _spoil(rng, rng.normal(size=N), 1.0)
         ok = a.check(qs, vs, tau)
-        assert ok == b._check_reference(qs, vs, tau)
-        assert (a._have_prev, a.problem) == (b._have_prev, b.problem)
+        # the reference path over the same periods since the last good sample (check() keeps the count)
+        ok_b = b._check_reference(qs, vs, tau, TS * (b._gap + 1))
+        b._gap = 0 if ok_b else b._gap + 1
+        assert ok == ok_b
+        assert (a._have_prev, a._gap, a.problem) == (b._have_prev, b._gap, b.problem)
         assert np.array_equal(a._q_prev, b._q_prev, equal_nan=True)
         q = q + TS * v  # the next sample: consistent, unless spoiled
         v = v + rng.normal(scale=0.05, size=N)

@@ -127,15 +127,24 @@ class Cell:
         Check :attr:`fault` and :attr:`holding` first: when either is set the returned
         arrays are not this cycle's to use."""
         t0 = _time.perf_counter()
-        meas = self.robot.read()
+        try:
+            meas = self.robot.read()
+        except Exception as exc:  # noqa: BLE001 - a driver must not raise; if it does, the program ends
+            self._driver_raised("read", exc)
+            self.holding = True
+            self.wall_time += _time.perf_counter() - t0
+            return self._q_from, self._v_from, self.mu
         self.measurement = meas
         self.holding = False
         h = meas.health
         if (h.fault or not h.connected or not h.motors_on) and self.fault is FaultKind.NONE:
-            comm = not h.connected or h.fault in ("", "communication")
-            self._set_fault(FaultKind.COMMUNICATION if comm else FaultKind.ROBOT,
-                            h.detail or h.fault or ("disconnected" if not h.connected else "motors off"))
-        if not self.measurement_check.check(meas.q, meas.v, meas.tau):
+            if not h.connected or h.fault == "communication":
+                self._set_fault(FaultKind.COMMUNICATION, h.detail or h.fault or "disconnected")
+            else:  # the robot's own fault (a reflex by its name, and what it says) or its motors off
+                name = h.fault or "motors off"
+                self._set_fault(FaultKind.ROBOT, name if not h.detail or h.detail.startswith(name)
+                                else f"{name}: {h.detail}")
+        if not self.measurement_check.check(meas.q, meas.v, meas.tau, meas.time):
             self._bad_sample()
             self.wall_time += _time.perf_counter() - t0
             return self._q_from, self._v_from, self.mu
@@ -207,13 +216,23 @@ class Cell:
 
     def _send(self, q: np.ndarray, v: np.ndarray) -> None:
         self.feedback.commanded(q, v)
-        self.robot.write(q, v)
+        try:
+            self.robot.write(q, v)
+        except Exception as exc:  # noqa: BLE001 - as in read(): the next read() ends the program
+            self._driver_raised("write", exc)
         self._q_sent[:] = q
         self._v_sent[:] = v
         self.time += self.ts
         self.cycles += 1
 
     # ------------------------------------------------------------ the checks' bookkeeping
+    def _driver_raised(self, call: str, exc: Exception) -> None:
+        """A driver's read() or write() raised (``hal``: they must not): the link is not to be trusted,
+        the program ends in its failure state with ``communication`` and the exception in one line."""
+        msg = " ".join(str(exc).split())
+        self._set_fault(FaultKind.COMMUNICATION, f"the driver's {call}() raised {type(exc).__name__}"
+                                                 + (f": {msg}" if msg else ""))
+
     def _set_fault(self, kind: FaultKind, detail: str) -> None:
         if self.fault is FaultKind.NONE:
             self.fault, self.fault_detail = kind, detail

@@ -103,11 +103,16 @@ class MeasurementCheck:
         self._q_prev = np.zeros(n)
         self._v_prev = np.zeros(n)
         self._have_prev = False
+        #: periods since the last good sample (a bad run is judged against the sample before it)
+        self._gap = 0
+        #: the time of the last good sample: a sample must be newer (a stale or repeated one is bad)
+        self._t_prev = -math.inf
         self._b = np.zeros(n)
         self._c = np.zeros(n)
         self._bad = np.zeros(n, dtype=bool)
         self._no_tau = np.zeros(0)
         self._shape = (n,)
+        self._f64 = np.dtype(np.float64)
         #: what the last bad sample was (joint, what, value), for the failure message
         self.problem = ""
         # the kernel compiled before any loop (a sample's arrays: float64, contiguous, as the boundary's)
@@ -115,25 +120,54 @@ class MeasurementCheck:
                 self._q_prev, self._v_prev, False, self.ts)
 
     def forget(self) -> None:
-        """The next sample has no predecessor (after a bad run: no consistency test across it)."""
+        """The next sample has no predecessor (a new program: no consistency test across the pause)."""
         self._have_prev = False
+        self._gap = 0
+        self._t_prev = -math.inf
 
-    def check(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray | None) -> bool:
-        """True when (q, q̇, τ) is plausible; else False and :attr:`problem` says why."""
-        shape = self._shape
+    def check(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray | None, t: float | None = None) -> bool:
+        """True when (q, q̇, τ) at time ``t`` is plausible; else False and :attr:`problem` says why.
+
+        ``t`` (the sample's ``Measurement.time``; None: not judged) must be finite and later than the
+        last good sample's: a driver that hands the same sample again, or a clock that runs back,
+        is a bad sample. After bad samples the next one is judged against the last good one over the
+        periods between (a lasting jump of q is a bad run, not one bad sample)."""
+        shape, f64 = self._shape, self._f64
         if (getattr(q, "shape", None) != shape or getattr(v, "shape", None) != shape
                 or (tau is not None and getattr(tau, "shape", None) != shape)):  # a driver's bug: not read
             self.problem = (f"a sample of the wrong shape (q {np.shape(q)}, q̇ {np.shape(v)}, τ "
                             f"{'none' if tau is None else np.shape(tau)}; {shape} expected)")
-            self._have_prev = False
+            self._gap += 1
             return False
+        if (q.dtype is not f64 or v.dtype is not f64 or (tau is not None and tau.dtype is not f64)
+                or q.strides != (8,) or v.strides != (8,) or (tau is not None and tau.strides != (8,))):
+            # float64, contiguous (hal.Measurement): anything else would compile the kernel in the loop
+            self.problem = (f"a sample of the wrong type (q {q.dtype}, q̇ {v.dtype}; contiguous float64 "
+                            f"arrays expected)")
+            self._gap += 1
+            return False
+        if t is not None and not t > self._t_prev:  # NaN too
+            self.problem = (f"a stale sample: its time {t:.6g} s is not after the last good one's "
+                            f"({self._t_prev:.6g} s)")
+            self._gap += 1
+            return False
+        ts = self.ts * (self._gap + 1)
         if _k.measurement_ok(q, v, self._no_tau if tau is None else tau, tau is not None, self.lo, self.hi,
-                             self.v_hi, self.v_cons, self._q_prev, self._v_prev, self._have_prev, self.ts):
+                             self.v_hi, self.v_cons, self._q_prev, self._v_prev, self._have_prev, ts):
             self._have_prev = True  # the kernel kept (q, q̇) as the previous sample
+            self._gap = 0
+            if t is not None:
+                self._t_prev = t
             return True
-        return self._check_reference(q, v, tau)
+        if self._check_reference(q, v, tau, ts):
+            self._gap = 0
+            if t is not None:
+                self._t_prev = t
+            return True
+        self._gap += 1
+        return False
 
-    def _check_reference(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray | None) -> bool:
+    def _check_reference(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray | None, ts: float) -> bool:
         """:meth:`check` in NumPy: the verdict and, for a bad sample, what was wrong."""
         if not np.isfinite(q).all():
             return self._fail(q, ~np.isfinite(q), "q")
@@ -156,7 +190,7 @@ class MeasurementCheck:
             # Δq/Ts against the trapezoid of the two velocity samples
             b, c = self._b, self._c
             np.subtract(q, self._q_prev, out=b)
-            b /= self.ts
+            b /= ts
             np.add(v, self._v_prev, out=c)
             c *= 0.5
             b -= c
@@ -172,8 +206,7 @@ class MeasurementCheck:
     def _fail(self, values: np.ndarray, bad: np.ndarray, what: str) -> bool:
         j = int(np.flatnonzero(bad)[0])
         self.problem = f"joint {self.names[j]}: {what} ({float(values[j]):.6g})"
-        self._have_prev = False
-        return False
+        return False  # the last good sample stays the reference of the next one
 
 
 class WrenchCheck:
