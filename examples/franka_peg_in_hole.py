@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import sys
 import time
 from pathlib import Path
@@ -48,13 +49,21 @@ def _params(argv: list[str]) -> dict[str, object]:
     return out
 
 
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt  # as Ctrl-C: the driver is closed on the way out (it brakes the arm)
+
+
 def main(argv: list[str]) -> int:
+    signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         program = load_program(PROGRAM)
-        setup = build_peg_cell(_params(argv))
+        setup = build_peg_cell(_params(argv))  # stops what it started if anything ends it
     except (LinkFailure, ForceSkillsError) as exc:
         print(f"forceskills: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("forceskills: interrupted or terminated during the set-up", file=sys.stderr)
+        return 130
     try:
         with setup:  # closing brakes the arm to rest, whatever ends the run
             t0 = time.monotonic()
@@ -64,7 +73,8 @@ def main(argv: list[str]) -> int:
             setup.robot.close()
             stats = setup.robot.stats()
     except KeyboardInterrupt:
-        print("forceskills: interrupted (the driver was closed, which brakes the arm)", file=sys.stderr)
+        print("forceskills: interrupted or terminated (the driver was closed, which brakes the arm)",
+              file=sys.stderr)
         return 130
     except (LinkFailure, ForceSkillsError) as exc:  # e.g. the program needs a part this cell lacks
         print(f"forceskills: error: {exc}", file=sys.stderr)

@@ -35,6 +35,10 @@ def test_a_run_report_and_a_campaign_report_carry_it(tmp_path: Path) -> None:
         out = subprocess.run([sys.executable, "-m", "forceskills.cli", *argv], capture_output=True, text=True,
                              cwd=tmp_path, timeout=300)
         assert out.returncode in (0, 1), out.stderr  # a pass or a fail: the report is written either way
-    assert json.loads(rep.read_text())["software"] == software()
+    def same(a: dict, b: dict) -> bool:  # "modified" can change while the suite runs (an editor saving)
+        return {k: v for k, v in a.items() if k != "modified"} == {k: v for k, v in b.items() if k != "modified"}
+
+    run_sw = json.loads(rep.read_text())["software"]
+    assert same(run_sw, software()) and run_sw["modified"] in (True, False, None)
     meta = json.loads(camp.read_text())["campaign"]
-    assert meta["software"] == software() and "software_resumed" not in meta
+    assert same(meta["software"], software()) and "software_resumed" not in meta

@@ -9,7 +9,9 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import signal
 import sys
+import threading
 from typing import TYPE_CHECKING, Callable, Sequence
 
 from forceskills.errors import ConfigError, ForceSkillsError
@@ -123,6 +125,15 @@ def _drop_stdout() -> None:
         pass
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program is (as Ctrl-C is): what runs is closed on the way out (a
+    driver brakes the robot, a fake controller stops, a campaign keeps its report)."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise Terminated()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     _load_registrars()
     parser = build_parser()
@@ -130,6 +141,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        return _run(args)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _run(args: argparse.Namespace) -> int:
     try:
         return int(args.func(args))
     except ForceSkillsError as exc:
@@ -143,6 +165,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         where = f": {exc.filename}" if exc.filename else ""
         print(f"forceskills: error: cannot write{where}: {exc.strerror or exc}", file=sys.stderr)
         return 2
+    except Terminated:
+        print("forceskills: terminated", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("forceskills: interrupted", file=sys.stderr)
         return 130

@@ -510,3 +510,42 @@ def test_a_gripper_the_cell_does_not_have_is_refused_before_motion(tmp_path, rob
     assert line.startswith("forceskills: error: program 'plunger_insertion', state 'release': "), line
     assert "'middle'" in line and "t =" not in out.stdout  # no cycle ran: no progress line
     assert not rep.exists()
+
+
+def test_sigterm_closes_the_link_and_stops_the_fake(tmp_path: Path) -> None:
+    """SIGTERM ended the run with no message and close() never ran: a real controller kept the last
+    reference with its speed until its CommTimeout, and the fake's temporary directory was left. Now it
+    is raised where the run is, as Ctrl-C: the driver closes (a last hold), the fake stops, one line."""
+    env = {**os.environ, "TMPDIR": str(tmp_path)}
+    proc = subprocess.Popen([sys.executable, "-m", "forceskills.cli", "run", "peg-in-hole", "--set", "robot=egm-fake",
+                             "--set", "egm_clock=lockstep"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True, env=env, cwd=tmp_path)
+    seen: list[str] = []
+
+    def _read() -> None:  # the progress line is redrawn with \r: read characters, not lines
+        assert proc.stderr is not None
+        while ch := proc.stderr.read(1):
+            seen.append(ch)
+
+    reader = threading.Thread(target=_read, daemon=True)
+    reader.start()
+    try:
+        deadline = time.monotonic() + 120.0
+        while "t =" not in "".join(seen) and time.monotonic() < deadline:  # the program runs
+            time.sleep(0.05)
+        assert "t =" in "".join(seen), "".join(seen)
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=60)
+        reader.join(10.0)
+        err = "".join(seen)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 143, err
+    assert err.strip().splitlines()[-1] == "forceskills: terminated", err
+    assert "Traceback" not in err
+    deadline = time.monotonic() + 10.0
+    while list(tmp_path.glob("egm-fake-*")) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not list(tmp_path.glob("egm-fake-*"))  # the fake stopped and cleaned up

@@ -219,6 +219,31 @@ def test_torque_alignment_with_the_egm_clock_is_exact_and_unwraps() -> None:
     assert al.reordered == 1
 
 
+@pytest.mark.parametrize("clock", ["egm", "estimate"])
+def test_one_torque_datagram_stamped_far_ahead_is_dropped_not_the_stream_after_it(clock: str) -> None:
+    """A single stamp 5 s ahead (a corrupted datagram) made every genuine one after it 'reordered': the
+    torques froze for 5 s (lockstep: silently, the run passed; a real controller: torque_stream faults
+    until the forged offset aged out of the estimate). Now it is held as a candidate and dropped when
+    the next datagram continues the stream; a real gap (two datagrams agreeing on it) is taken."""
+    al = tq.TorqueAligner(clock)
+    t0 = 1_700_000_000_000_000
+    out = np.zeros(7)
+    for k in range(60):
+        t = t0 + 4032 * k
+        al.egm_sample(t, (t + 50_000_000) * 1000)
+        stamp = t + (5_000_000 if k == 20 else 0)
+        al.push(stamp % 2**32, tuple([float(k)] * 7), (t + 50_000_000) * 1000)
+    assert al.jumps == 1 and al.reordered == 0 and al.received == 59
+    assert al.at(t0 + 4032 * 59, out) == 0.0 and np.all(out == 59.0)
+    # a real gap of 1 s: the first datagram after it is held, the second confirms it
+    for k in range(60, 63):
+        t = t0 + 4032 * k + 1_000_000
+        al.egm_sample(t, (t + 50_000_000) * 1000)
+        al.push(t % 2**32, tuple([float(k)] * 7), (t + 50_000_000) * 1000)
+    assert al.jumps == 2 and al.received == 61
+    assert al.at(t0 + 4032 * 62 + 1_000_000, out) == 0.0 and np.all(out == 62.0)
+
+
 # ----------------------------------------------------------------------------- supervision
 def test_supervisor_sequence_classes() -> None:
     s = LinkSupervisor()

@@ -279,3 +279,20 @@ def test_a_brake_near_a_position_limit_stops_inside_it_without_a_step() -> None:
     s = r.stats()
     assert s.brake_overrun_rad == 0.0
     assert s.max_jerk <= 0.95 * FR3.j_max[1] * (1 + 1e-6), s.max_jerk
+
+
+def test_the_lowest_success_rate_survives_a_lost_session() -> None:
+    """stats() fell back to the current rate when the session's own figures were lost (its process
+    killed): a dip to 0.5 that had recovered read 1.0."""
+    r = _robot("fake:dip@200", min_success_rate=0.4)
+    try:
+        _sine(r, 150)
+        r._proc.kill()
+        for _ in range(200):
+            m = r.read()
+            if m.health.fault:
+                break
+        assert m.health.fault == "communication"
+    finally:
+        r.close()
+    assert r.stats().lowest_success_rate == pytest.approx(0.5)

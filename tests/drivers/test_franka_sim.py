@@ -181,3 +181,28 @@ def test_peg_insertion_with_the_shipped_program() -> None:
     assert res.success and not fault, res.trace
     assert truth["inserted"] and truth["depth_at_release_mm"] > 36.0
     assert stats.ticks > 2000 and not stats.fault
+
+
+def test_sigterm_to_the_example_closes_the_driver_and_says_so(tmp_path: Path) -> None:
+    """SIGTERM ended the example with rc -15, no message and no failure state. Now it is handled as
+    Ctrl-C: the driver is closed on the way out (it brakes the arm) and franky-sim stops."""
+    import signal
+    import sys
+
+    proc = subprocess.Popen([sys.executable, str(ROOT / "examples" / "franka_peg_in_hole.py")],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+                            start_new_session=True)
+    try:
+        time.sleep(7.0)  # franky-sim up (about 3 s), the program running (about 9 s of wall time here)
+        proc.send_signal(signal.SIGTERM)
+        _out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1].startswith("forceskills: interrupted or terminated"), err
+    assert "Traceback" not in err
+    time.sleep(2.0)
+    left = subprocess.run(["pgrep", "-s", str(proc.pid)], capture_output=True, text=True).stdout.split()
+    assert not left, left  # franky-sim, the I/O loop and the hand's process ended

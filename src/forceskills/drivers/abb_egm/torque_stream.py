@@ -84,6 +84,12 @@ class _MinWindow:
         self.count = 0
 
 
+#: a stamp this far (µs) past the last one is not taken at once: a corrupted datagram would make every
+#: genuine one after it look reordered (the torques frozen for seconds). It is taken when the next
+#: datagram continues from it (a real gap: the program faulted on the link meanwhile anyway)
+MAX_STAMP_JUMP_US = 200_000
+
+
 class TorqueAligner:
     """One arm's torque samples, mapped onto the EGM clock and interpolated at EGM sample times."""
 
@@ -101,12 +107,16 @@ class TorqueAligner:
         self._egm_now: int | None = None
         self.received = 0
         self.reordered = 0
+        #: stamps that jumped more than MAX_STAMP_JUMP_US ahead (held, then dropped or confirmed)
+        self.jumps = 0
+        self._cand32: int | None = None
         self._work = np.zeros(7)
 
     def reset(self) -> None:
         self.n = 0
         self.head = -1
         self._last32 = None
+        self._cand32 = None
         self._tq_offset.clear()
         self._egm_offset.clear()
         self._egm_now = None
@@ -127,6 +137,12 @@ class TorqueAligner:
             if d <= 0:  # a duplicate or a reordered datagram: the history stays ascending
                 self.reordered += 1
                 return
+            if d > MAX_STAMP_JUMP_US:
+                cand, self._cand32 = self._cand32, t32
+                if cand is None or not 0 < _signed(t32 - cand) <= MAX_STAMP_JUMP_US:
+                    self.jumps += 1  # held: the next datagram says whether it was a gap or garbage
+                    return
+            self._cand32 = None
             self._unwrapped += d
         self._last32 = t32
         self.received += 1

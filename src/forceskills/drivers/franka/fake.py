@@ -10,6 +10,7 @@ string selects what goes wrong::
     "fake:reflex@N"         ControlException naming a reflex at tick N
     "fake:silent@N"         the robot stops sending states at tick N
     "fake:rate@N"           control_command_success_rate drops to 0.5 at tick N
+    "fake:dip@N"            ... and is back to 1.0 50 ticks later
     "fake:nan_qd"           the first state's q_d is NaN (a garbled packet)
 
 ``writeOnce`` refuses a non-finite command as libfranka does (``ValueError``).
@@ -96,6 +97,8 @@ class _Control:
             time.sleep(1.0)
             raise NetworkException("libfranka: UDP receive: Timeout")
         rate = 0.5 if self.scenario == "rate" and self.tick >= self.at else 1.0
+        if self.scenario == "dip" and self.at <= self.tick < self.at + 50:
+            rate = 0.5
         st = RobotState(self.q, self.tick * 1e-3, rate)
         st.dq = list(self.v)
         if self.scenario == "nan_qd" and self.tick == 1:

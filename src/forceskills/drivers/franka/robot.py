@@ -193,6 +193,7 @@ class FrankaRobot:
         self._t_read = 0.0
         self._closed = False
         self._lost = False
+        self._lowest_rate = 1.0
         self._stop_sent = False
         self._streaming = False
         self._synced = False
@@ -260,6 +261,10 @@ class FrankaRobot:
         self.measurement.time = float(r["time"])
         h = self.health
         h.command_success_rate = float(r["success_rate"])
+        # the lowest the session saw, in every record: stats() has it even when the session's figures are lost
+        low = float(r["min_success_rate"])
+        if low < self._lowest_rate:
+            self._lowest_rate = low
         h.packets_lost = int(r["missed"])
         h.late = int(r["late"]) + self.periods_skipped
         mode = int(r["robot_mode"])
@@ -445,7 +450,7 @@ class FrankaRobot:
         """The session's figures: the I/O loop's (after :meth:`close`) and the controller side's."""
         s = FrankaStats(controller_work=self._work.summary(), periods_skipped=self.periods_skipped,
                         fault=self.health.fault, detail=self.health.detail,
-                        missed_ticks=self.health.packets_lost, lowest_success_rate=self.health.command_success_rate)
+                        missed_ticks=self.health.packets_lost, lowest_success_rate=self._lowest_rate)
         if self._stats:
             for k in ("ticks", "missed_ticks", "late_periods", "overdue", "lowest_success_rate", "max_jerk",
                       "tick_work", "dropped_records", "limiter_ticks", "max_state_gap_ticks", "brake_overrun_rad"):
