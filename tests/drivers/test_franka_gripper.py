@@ -49,10 +49,11 @@ def hand(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")]))
     made: list[FrankaGripper] = []
 
-    def start(grasp: str = "ok", move_s: float = 0.05) -> FrankaGripper:
+    def start(grasp: str = "ok", move_s: float = 0.05, motion_timeout_s: float | None = None) -> FrankaGripper:
         monkeypatch.setenv("HAND_GRASP", grasp)
         monkeypatch.setenv("HAND_MOVE_S", str(move_s))
-        g = FrankaGripper("127.0.0.1", GripperConfig(backend="standin_hand", connect_timeout_s=20.0))
+        g = FrankaGripper("127.0.0.1", GripperConfig(backend="standin_hand", connect_timeout_s=20.0,
+                                                     motion_timeout_s=motion_timeout_s))
         made.append(g)
         return g
 
@@ -115,3 +116,29 @@ def test_a_hand_process_that_ends_is_a_link_failure_on_the_next_poll_and_command
         _wait(g)
     with pytest.raises(LinkFailure, match="the gripper process ended"):
         g.set_gripper("follower", True)
+
+
+def test_a_frozen_hand_process_is_a_link_failure_after_the_motion_timeout(hand) -> None:
+    """A stopped process (SIGSTOP) never sends EOF: the hand read busy for ever and only a program's own
+    timeout ended the wait, as `timeout`, not `gripper`."""
+    import signal
+
+    g = hand(move_s=0.05, motion_timeout_s=1.0)
+    os.kill(g._proc.pid, signal.SIGSTOP)
+    try:
+        g.set_gripper("follower", True)
+        t0 = time.monotonic()
+        with pytest.raises(LinkFailure, match=r"grasp: not done within 1 s \(the hand's process does not answer\)"):
+            _wait(g)
+        assert 1.0 <= time.monotonic() - t0 < 3.0
+        assert not g.gripper_busy("follower")
+    finally:
+        os.kill(g._proc.pid, signal.SIGCONT)
+
+
+def test_a_command_queued_behind_a_motion_gets_its_own_time(hand) -> None:
+    g = hand(move_s=0.6, motion_timeout_s=1.0)
+    g.set_gripper("follower", True)
+    g.set_gripper("follower", False)  # 1.2 s of motion in all: within 2 x 1 s
+    _wait(g)
+    assert g.last.get("ok") is True

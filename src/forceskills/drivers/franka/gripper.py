@@ -16,6 +16,7 @@ takes a failed grasp for a part held.
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -43,6 +44,9 @@ class GripperConfig:
     #: the names a program may use for this hand
     names: tuple[str, ...] = ("follower", "right", "hand")
     connect_timeout_s: float = 10.0
+    #: a motion not reported done this long after it was sent is a failure (the hand's process frozen,
+    #: or the hand stuck): None, the full travel at ``speed`` plus 3 s (4.6 s by default)
+    motion_timeout_s: float | None = None
     backend: str | None = None
 
 
@@ -56,6 +60,11 @@ class FrankaGripper:
         self._op = ""
         self._inflight = 0
         self._closed = False
+        self._deadline = 0.0
+        self._motion_s = (cfg.open_width / cfg.speed + 3.0 if cfg.motion_timeout_s is None
+                          else float(cfg.motion_timeout_s))
+        if not (math.isfinite(self._motion_s) and self._motion_s > 0):
+            raise ConfigError(f"the hand's motion timeout must be a positive number of seconds, got {self._motion_s}")
         #: the outcome of the last motion: ``{"ok": bool, "width": float}`` or ``{"error": str}``
         self.last: dict[str, Any] = {}
         cmd_r, cmd_w = os.pipe()
@@ -110,6 +119,8 @@ class FrankaGripper:
             raise LinkFailure(f"Franka Hand at {self.host}: {_ENDED}") from None
         self._op = str(msg["op"])
         self._inflight += 1  # the hand's process takes its commands in order, one reply each
+        # queued behind a running motion, this one's time starts when that one's ends at the latest
+        self._deadline = (max(self._deadline, time.monotonic()) if self._busy else time.monotonic()) + self._motion_s
         self._busy = True
 
     def gripper_busy(self, name: str) -> bool:
@@ -120,6 +131,11 @@ class FrankaGripper:
         while self._busy:
             reply = self._reply(0.0)
             if reply is None:
+                if time.monotonic() > self._deadline:  # a frozen process never sends EOF
+                    self._busy, self._inflight = False, 0
+                    self.last = {"error": "no answer"}
+                    raise LinkFailure(f"Franka Hand at {self.host}: {self._op}: not done within "
+                                      f"{self._motion_s:g} s (the hand's process does not answer)")
                 break
             self.last = reply
             self.width = float(reply.get("width", self.width))
