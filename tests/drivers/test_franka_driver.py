@@ -7,6 +7,7 @@ the fake in place of pylibfranka: an ideal robot at 1 kHz of the wall clock.
 from __future__ import annotations
 
 import math
+import os
 import re
 import time
 from pathlib import Path
@@ -296,3 +297,19 @@ def test_the_lowest_success_rate_survives_a_lost_session() -> None:
     finally:
         r.close()
     assert r.stats().lowest_success_rate == pytest.approx(0.5)
+
+
+def test_sigint_to_the_session_process_does_not_end_it() -> None:
+    """Ctrl-C reaches the whole process group: the I/O loop died inside readOnce with a traceback and
+    without braking. It ignores SIGINT now, and brakes when the driver closes it."""
+    import signal
+
+    r = _robot()
+    try:
+        _sine(r, 20)
+        os.kill(r._proc.pid, signal.SIGINT)
+        m, _ = _sine(r, 50)
+        assert not m.health.fault and m.health.connected and r._proc.poll() is None
+    finally:
+        r.close()
+    assert r.stats().ticks > 250  # the session's own figures came back: it ended by close()
