@@ -19,27 +19,11 @@ Sign conventions (``docs/conventions.md``):
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 from enum import Enum, IntEnum
 
-import numpy as np
-
 from forceskills.errors import ConfigError
-
-
-def check_number(what: str, value: object, *, lo: float = -math.inf, lo_open: bool = False) -> float:
-    """``value`` as a finite float (a bool is not a number) not below ``lo``
-    (``lo_open``: above it); ConfigError naming ``what`` otherwise. A NaN
-    compares false with everything, so every check here is written to fail on it."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.number)):
-        raise ConfigError(f"{what} must be a number, got {value!r}")
-    v = float(value)  # type: ignore[arg-type]
-    if not math.isfinite(v):
-        raise ConfigError(f"{what} must be finite, got {v}")
-    if (lo_open and not v > lo) or (not lo_open and not v >= lo):
-        raise ConfigError(f"{what} must be {'positive' if lo == 0 and lo_open else f'>= {lo:g}'}, got {v:g}")
-    return v
+from forceskills.validation import check_number
 
 
 class Mode(str, Enum):

@@ -113,6 +113,8 @@ class MeasurementCheck:
         self._no_tau = np.zeros(0)
         self._shape = (n,)
         self._f64 = np.dtype(np.float64)
+        #: the arrays last found contiguous float64 (a driver's preallocated ones: checked once)
+        self._typed: tuple[object, object, object] = (None, None, None)
         #: what the last bad sample was (joint, what, value), for the failure message
         self.problem = ""
         # the kernel compiled before any loop (a sample's arrays: float64, contiguous, as the boundary's)
@@ -139,13 +141,16 @@ class MeasurementCheck:
                             f"{'none' if tau is None else np.shape(tau)}; {shape} expected)")
             self._gap += 1
             return False
-        if (q.dtype is not f64 or v.dtype is not f64 or (tau is not None and tau.dtype is not f64)
-                or q.strides != (8,) or v.strides != (8,) or (tau is not None and tau.strides != (8,))):
-            # float64, contiguous (hal.Measurement): anything else would compile the kernel in the loop
-            self.problem = (f"a sample of the wrong type (q {q.dtype}, q̇ {v.dtype}; contiguous float64 "
-                            f"arrays expected)")
-            self._gap += 1
-            return False
+        typed = self._typed
+        if q is not typed[0] or v is not typed[1] or tau is not typed[2]:  # new arrays: their type once
+            if (q.dtype is not f64 or v.dtype is not f64 or (tau is not None and tau.dtype is not f64)
+                    or q.strides != (8,) or v.strides != (8,) or (tau is not None and tau.strides != (8,))):
+                # float64, contiguous (hal.Measurement): anything else would compile the kernel in the loop
+                self.problem = (f"a sample of the wrong type (q {q.dtype}, q̇ {v.dtype}; contiguous float64 "
+                                f"arrays expected)")
+                self._gap += 1
+                return False
+            self._typed = (q, v, tau)
         if t is not None and not t > self._t_prev:  # NaN too
             self.problem = (f"a stale sample: its time {t:.6g} s is not after the last good one's "
                             f"({self._t_prev:.6g} s)")

@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 
 from forceskills.errors import ConfigError
+from forceskills.validation import check_number
 
 #: a real IRC5's EGM cycle (s): 4 ms nominal, 4.032 ms measured
 ROBOT_PERIOD = 0.004032
@@ -80,14 +81,9 @@ class EgmConfig:
                 raise ConfigError(f"{name} must be positive, got {v}")
         # a NaN pair wait made read() spin for ever once one arm went silent (the lockstep clock waits
         # longer than a period on purpose: docs/egm.md)
-        for name in ("torque_wait_s", "pair_wait_s"):
-            v = getattr(self, name)
-            if v is not None and not (isinstance(v, (int, float)) and 0 <= v <= self.timeout_s):
-                raise ConfigError(f"{name} must be within [0, timeout_s = {self.timeout_s:g}] s, got {v}")
-        if self.reply_deadline_s is not None and not (isinstance(self.reply_deadline_s, (int, float))
-                                                      and 0 < self.reply_deadline_s <= self.timeout_s):
-            raise ConfigError(f"reply_deadline_s must be within (0, timeout_s = {self.timeout_s:g}] s, got "
-                              f"{self.reply_deadline_s}")
+        for name, lo_open in (("torque_wait_s", False), ("pair_wait_s", False), ("reply_deadline_s", True)):
+            if getattr(self, name) is not None:  # within [0, timeout_s] (the deadline: above 0)
+                check_number(name, getattr(self, name), lo=0.0, lo_open=lo_open, hi=float(self.timeout_s))
         # the clamps are the last line of defence: they may be tightened, not opened
         if self.speed_limit_scale > 1.0:
             raise ConfigError(f"speed_limit_scale must be within (0, 1], got {self.speed_limit_scale}")

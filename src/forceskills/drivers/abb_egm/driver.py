@@ -394,7 +394,7 @@ class EgmYuMi:
             m.time = self._last_time = t
         if self._tau is not None:
             self._align_torques(now)
-        self._supervise()
+        self._supervise(now)
         return m
 
     def _align_torques(self, now: float) -> None:
@@ -435,10 +435,9 @@ class EgmYuMi:
                     self.torque_intervals += 1
             arm.torque_prev_us = arm.sample.time_us
 
-    def _supervise(self) -> None:
+    def _supervise(self, now: float) -> None:
         cfg = self.config
         h = self.health
-        now = time.monotonic()
         rate = 1.0
         lost = late = 0
         motors = True

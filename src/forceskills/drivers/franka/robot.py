@@ -44,6 +44,7 @@ from forceskills.drivers.franka.limits import LIMITS, ReferenceCheck
 from forceskills.drivers.franka.timing import WorkHistogram
 from forceskills.errors import ConfigError
 from forceskills.hal import Health, LinkFailure, Measurement
+from forceskills.validation import check_number
 
 #: libfranka's RobotMode values (franka/robot_state.h)
 _MODE_USER_STOPPED = 5
@@ -101,19 +102,15 @@ class FrankaConfig:
                                       ("connect_timeout_s", 0.0, 600.0, True), ("max_coast_s", 0.0, 1.0, True),
                                       ("max_backlog_s", 0.0, 1.0, True), ("warmup_s", 0.0, 60.0, False),
                                       ("q_margin", 0.0, 0.5, False)):
-            v = getattr(self, name)
-            ok = isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) \
-                and (lo < v if lo_open else lo <= v) and v <= hi
-            if not ok:
-                raise ConfigError(f"{name} must be a number in {'(' if lo_open else '['}{lo:g}, {hi:g}], got {v!r}")
+            check_number(name, getattr(self, name), lo=lo, lo_open=lo_open, hi=hi)
         if self.joint_impedance is not None:
-            _check_vector("joint_impedance (N·m/rad)", self.joint_impedance, 7, positive=True)
+            check_vector("joint_impedance (N·m/rad)", self.joint_impedance, 7, positive=True)
         if self.collision_thresholds is not None:
             ct = self.collision_thresholds
             if not (isinstance(ct, (tuple, list)) and len(ct) == 2):
                 raise ConfigError("collision_thresholds must be (7 joint torques, 6 wrench components)")
-            _check_vector("collision_thresholds' torques (N·m)", ct[0], 7, positive=True)
-            _check_vector("collision_thresholds' forces (N, N·m)", ct[1], 6, positive=True)
+            check_vector("collision_thresholds' torques (N·m)", ct[0], 7, positive=True)
+            check_vector("collision_thresholds' forces (N, N·m)", ct[1], 6, positive=True)
         return N, L
 
     def ticks_per_period(self) -> int:
@@ -124,14 +121,20 @@ class FrankaConfig:
         return int(round(n))
 
 
-def _check_vector(name: str, values: Any, n: int, positive: bool = False) -> None:
-    """``values``: ``n`` finite numbers (each > 0 if ``positive``), else a ConfigError naming ``name``."""
-    try:
-        a = np.asarray(values, dtype=float)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{name} must be {n} numbers, got {values!r}") from None
-    if a.shape != (n,) or not np.all(np.isfinite(a)) or (positive and not np.all(a > 0)):
-        raise ConfigError(f"{name} must be {n} finite numbers{' > 0' if positive else ''}, got {values!r}")
+def check_vector(name: str, values: Any, n: int, positive: bool = False, biggest: float = math.inf) -> None:
+    """``values``: a list, tuple or 1-D array of ``n`` finite numbers (not bools; each > 0 if
+    ``positive``; of magnitude at most ``biggest``), else a ConfigError naming ``name``."""
+
+    def number(x: object) -> bool:
+        if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)):
+            return False
+        v = float(x)
+        return math.isfinite(v) and abs(v) <= biggest and (v > 0 or not positive)
+
+    seq = isinstance(values, (list, tuple)) or (isinstance(values, np.ndarray) and values.ndim == 1)
+    if not (seq and len(values) == n and all(number(x) for x in values)):
+        most = f" of at most {biggest:g}" if math.isfinite(biggest) else ""
+        raise ConfigError(f"{name} must be {n} finite numbers{' > 0' if positive else ''}{most}, got {values!r}")
 
 
 @dataclass

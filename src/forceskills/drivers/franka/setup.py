@@ -23,7 +23,7 @@ import numpy as np
 from forceskills.control.controller import ReactiveForceController
 from forceskills.drivers.franka.gripper import FrankaGripper, GripperConfig
 from forceskills.drivers.franka.model import Q_READY, TCP_OFFSET, fr3_peg_model
-from forceskills.drivers.franka.robot import FrankaConfig, FrankaRobot
+from forceskills.drivers.franka.robot import FrankaConfig, FrankaRobot, check_vector
 from forceskills.errors import ConfigError
 from forceskills.estimation.momentum_observer import MomentumObserver
 from forceskills.estimation.sources import RobotEstimateWrench, SensorlessWrench
@@ -31,6 +31,7 @@ from forceskills.estimation.wrench import WrenchEstimator
 from forceskills.runtime import Cell, CommandFeedback
 from forceskills.sim.panda_peg import PegGeometry
 from forceskills.tasks.pose import COMPONENTS, PoseTask
+from forceskills.validation import check_number
 
 MM = 1e-3
 
@@ -76,24 +77,14 @@ def check_params(p: Mapping[str, Any]) -> None:
         if key in p and p[key] not in words:
             raise ConfigError(f"{key} must be one of {', '.join(words)}, got {p[key]!r}")
     for key, (lo, hi, lo_open) in NUMBER_RANGES.items():
-        if key not in p:
-            continue
-        v = p[key]
-        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and (lo < v if lo_open else lo <= v) and v <= hi
-        if not ok:
-            raise ConfigError(f"{key} must be a number in {'(' if lo_open else '['}{lo:g}, {hi:g}], got {v!r}")
+        if key in p:
+            check_number(key, p[key], lo=lo, lo_open=lo_open, hi=hi)
     if "latency_ticks" in p and p["latency_ticks"] is not None and (
             isinstance(p["latency_ticks"], bool) or not isinstance(p["latency_ticks"], int)):
         raise ConfigError(f"latency_ticks must be a whole number of ticks, got {p['latency_ticks']!r}")
     for key, (positive, biggest) in VECTOR_KEYS.items():
-        if key not in p or (key == "joint_impedance" and not p[key]):
-            continue
-        v = p[key]
-        good = isinstance(v, (list, tuple)) and len(v) == 7 and all(
-            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and abs(x) <= biggest
-            and (x > 0 or not positive) for x in v)
-        if not good:
-            raise ConfigError(f"{key} must be 7 numbers{' > 0' if positive else ''} of at most {biggest:g}, got {v!r}")
+        if key in p and not (key == "joint_impedance" and not p[key]):
+            check_vector(key, p[key], 7, positive=positive, biggest=biggest)
     if "gripper" in p and not isinstance(p["gripper"], bool):
         raise ConfigError(f"gripper must be true or false, got {p['gripper']!r}")
     if "host" in p and not (isinstance(p["host"], str) and p["host"]):
