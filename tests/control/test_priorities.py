@@ -197,13 +197,18 @@ def test_unreachable_is_slowed_along_its_line_and_ends_at_rest(robot: str) -> No
     assert m["progress_m"] > 0.2 and m["scaled_cycles"] > 0  # it went as far as it could
 
 
-@pytest.mark.xfail(strict=True, reason="known defect (docs/controller.md, Limits): since ALONG_REST_DAMPING "
-                   "the Panda's diagonal stalls on its line, then sets off 147 mm off it after the stall is released")
-def test_the_panda_diagonal_comes_to_rest_on_its_line() -> None:
-    """Came to rest 0.07 mm off its line before c6b3b78 (found by bisection at issue 15's stop 29)."""
-    r = run_scenario("unreachable", {"robot": "panda", "dir_y": 1.0})
+@pytest.mark.parametrize("direction", [(1.0, 1.0, 0.0), (1.0, -1.0, 0.0), (1.0, 0.0, -1.0)])
+def test_the_panda_diagonals_come_to_rest_on_their_line(direction: tuple[float, float, float]) -> None:
+    """A stall lasts until the motion gets closer to its target again or gets a new command, joint
+    bound active or not. When it ended with the first cycle no joint bound was active, the diagonals
+    stalled at rest on their line, then set off along the edge of the reach: 147 mm off it and at
+    0.10 m/s at 6 s (+x -z: 2.8 mm, 0.06 mm/s; found at issue 15's stop 29, fixed at stop 30)."""
+    dx, dy, dz = direction
+    r = run_scenario("unreachable", {"robot": "panda", "dir_x": dx, "dir_y": dy, "dir_z": dz})
     m = r["metrics"]
+    assert r["success"], m
     assert m["path_deviation_mm"] < 1.0 and m["final_speed"] < 1e-3, m
+    assert m["progress_m"] > 0.2, m
 
 
 def test_unreachable_rejects_a_zero_direction() -> None:

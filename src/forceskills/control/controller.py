@@ -75,7 +75,10 @@ ALONG_DAMPING = 0.01
 #: it the arm swings across the farthest point it reaches (``unreachable``: 3.6 mm off the line,
 #: still at 2 mm/s after 6 s); damping toward rest on every saturated cycle instead stops motions
 #: that get through (examples/03); one cycle as the rest time creeps at ~1 mm/s for seconds and
-#: 0.05 s or more lets the arm swing (measured on ``unreachable``, docs/controller.md)
+#: 0.05 s or more lets the arm swing (measured on ``unreachable``, docs/controller.md). A stall lasts
+#: until the motion gets STALL_PROGRESS closer or a new command, joint bound active or not: at rest at
+#: the edge no bound is active, and ending the stall there let the level's least squares bend the
+#: motion along the edge of the reach (the Panda's diagonals: 147 mm off the line)
 STALL_PROGRESS = 1e-4
 STALL_TIME = 0.1
 STALL_DAMPING = 0.05
@@ -430,6 +433,7 @@ class ReactiveForceController:
         self._stall_best = np.full(len(groups), np.inf)
         self._stall_since = np.zeros(len(groups), dtype=np.int64)
         self._stall_armed = False
+        self._stall_held = False
         self._levels_dirty = False
 
     # -------------------------------------------------------------------- cycle
@@ -654,7 +658,7 @@ class ReactiveForceController:
         # realised unless a joint bound is active: without one the level's least squares is free of
         # the joints' limits. A constraint row alone (a wall, a speed cap, a force bound) limits the
         # motion as it is meant to: the motion slides along it or is capped by it, as in the paper
-        if not at_bound(u, lo, hi):
+        if not self._stall_held and not at_bound(u, lo, hi):
             if self._stall_armed:
                 self._stall_best[:] = np.inf  # realised: no stall
                 self._stall_armed = False
@@ -764,6 +768,7 @@ class ReactiveForceController:
             res.qp_iterations += ra.iterations
             if ra.ok:
                 u = ua
+        self._stall_held = stalled
         res.scaled = True
         scale = 1.0
         for a_row, ta in zip(along_rows, along_tgt):
