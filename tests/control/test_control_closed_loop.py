@@ -101,7 +101,40 @@ def test_force_stays_in_bounds_for_any_stiffness_in_the_interval(stiffness: floa
     cell.springs.true_wrench(cell.plant.q, cell.plant.v)
     forces.append(float(cell.springs.contact_forces[0]))
     assert reached[0]
-    assert min(forces) >= 0.2 - box - 1e-9 and max(forces) <= 0.5 + box + 1e-9
+    # the true force: the robust bound holds it for any noise in the box (a bound that ignored the noise
+    # reached 0.5298 N here; the test allowed 0.5 + box, 0.53, and passed it: issue 15, stop 30)
+    assert min(forces) >= 0.2 - 1e-9 and max(forces) <= 0.5 + 1e-9, (min(forces), max(forces))
+
+
+@pytest.mark.parametrize("stiffness", [1450.0, 1600.0])
+def test_a_fast_retreat_from_the_upper_bound_keeps_the_lower_one(stiffness: float) -> None:
+    """Pressed to F_max under a noisy bound, then sent back at 50 mm/s with the same bound: F_min holds
+    the true force (issue 15's stop 30, found by an audit: a noisy vertex above F_max forced the retreat
+    at γx while the force fell fast, and the true force went down to 0.185 N at 1450 N/m and 0.154 N at
+    1600 N/m for 11-17 cycles, every cycle ok)."""
+    fb = ForceBound(0.2, 0.5, 1300.0, 1600.0, direction=-1, gamma=0.05, noise=0.03, model_error=(2e-4, 0.0))
+    lim = Limits(0.05, 5.0, 100.0)
+    lowest = math.inf
+    for seed in range(3):
+        ctrl = _controller()
+        z = ctrl.axis("tcp.z")
+        ctrl.set_command(z, AxisCommand(Mode.V, -5e-3, force_bound=fb, limits=lim))
+        spring = SpringContact(z, START_POSE[2] - 1e-3, stiffness, direction=-1)
+        cell = make_kinematic_cell(ctrl, Q0, contacts=[spring], force_noise=0.03, noise_bound=0.03, seed=seed)
+        seen = False
+        for k in range(500):
+            if k == 250:
+                ctrl.set_command(z, AxisCommand(Mode.V, 0.05, force_bound=fb, limits=lim))
+            q, v, mu = cell.cell.read()
+            F = float(cell.springs.contact_forces[0])
+            res = ctrl.step(q, v, mu)
+            assert res.ok, res.reason
+            seen = seen or (k > 250 and bool(ctrl.force_bounds._fmin_active[z]))
+            if seen:
+                lowest = min(lowest, F)
+            cell.cell.write(res.q_next, res.v_next)
+        assert seen
+    assert lowest >= 0.2 - 1e-9, lowest
 
 
 @SLOW

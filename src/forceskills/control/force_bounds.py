@@ -32,9 +32,12 @@ is outside may not get worse, Φ_v(k+1) ≤ max(0, Φ_v(k)), and the paper's rul
 applies (32), (37): retreat at γx (ξ̈ ≤ −γx; ξ̈ ≥ +γx for F_min), which
 brings the state back in. With the truth's stiffness the change of Φ over a
 cycle does not depend on the force offset, so the true state stays
-invariant for every K in [K_min, K_max] (the change is linear in K). When
-both sides have a vertex outside (a band narrow for the uncertainty) the
-upper bound wins: a lost contact is recoverable, a broken part is not.
+invariant for every K in [K_min, K_max] (the change is linear in K). The
+retreat is a recovery: it yields to the other side's "not worse" (a retreat
+forced by a noisy F_max vertex while the force fell fast drove the true
+state out of the F_min set). When the two sides' "not worse" conflict, or
+both retreat (a band narrow for the uncertainty), the upper bound wins: a
+lost contact is recoverable, a broken part is not.
 """
 
 from __future__ import annotations
@@ -117,23 +120,31 @@ def robust_acceleration_bounds(F: float, xi_dot: float, ts: float, bound: ForceB
     away = K * min(xi_dot, 0.0) ** 2 / (2.0 * bound.gamma)
     over_hi = np.maximum(0.0, Fv + toward - bound.f_max)
     w_hi = max_next_rate(bound.f_max - base + over_hi, cap, ts)
-    a_hi = max(float(((w_hi - v2 - K * xi_dot) / (K * ts)).min()), -bound.gamma)
+    keep_hi = max(float(((w_hi - v2 - K * xi_dot) / (K * ts)).min()), -bound.gamma)  # not worse
+    a_hi = keep_hi
     if np.count_nonzero(over_hi > 0.0):
         # a vertex outside (on or beyond the boundary): the paper's rule (32),
         # (37), retreat at γx, so a state that entered from outside (a skill
         # switching at the bound) is brought back in
         a_hi = min(a_hi, -bound.gamma)
-    a_hi -= ROW_MARGIN
     if not lower_active:
-        return -math.inf, a_hi
+        return -math.inf, a_hi - ROW_MARGIN
     over_lo = np.maximum(0.0, bound.f_min - Fv + away)
     w_lo = -max_next_rate(base - bound.f_min + over_lo, cap, ts)
-    a_lo = min(float(((w_lo - v2 - K * xi_dot) / (K * ts)).max()), bound.gamma)
+    keep_lo = min(float(((w_lo - v2 - K * xi_dot) / (K * ts)).max()), bound.gamma)
+    a_lo = keep_lo
     if np.count_nonzero(over_lo > 0.0):
         a_lo = max(a_lo, bound.gamma)
+    if keep_lo <= keep_hi:
+        # the two sides' "not worse" agree: a retreat forced on one side yields to the other's, so
+        # neither side's vertices get worse (a retreat from a noisy F_max vertex while the force falls
+        # fast drove the true state out of the F_min set)
+        a_hi = max(a_hi, keep_lo)
+        a_lo = min(a_lo, keep_hi)
+    a_hi -= ROW_MARGIN
     a_lo += ROW_MARGIN
     if a_lo > a_hi:
-        # both sides have a vertex outside (a band narrow for the uncertainty):
-        # the upper bound wins, a lost contact is recoverable, a broken part is not
+        # both sides retreat (a state outside both), or their "not worse" conflict (a band narrow
+        # for the uncertainty): the upper bound wins, a lost contact is recoverable, a broken part is not
         a_lo = a_hi
     return a_lo, a_hi

@@ -191,15 +191,20 @@ def robust_bounds(F: float, xi_dot: float, ts: float, K: np.ndarray, dF: np.ndar
             any_lo = any_lo or over_lo > 0.0
             w_lo = -_next_rate(base - f_min + over_lo, cap, ts)
             a_lo = max(a_lo, (w_lo - v2[k] - Kk * xi_dot) / (Kk * ts))
-    a_hi = max(a_hi, -gamma)
+    keep_hi = max(a_hi, -gamma)
+    a_hi = keep_hi
     if any_hi:
         a_hi = min(a_hi, -gamma)
-    a_hi -= margin
     if not lower_active:
-        return -math.inf, a_hi
-    a_lo = min(a_lo, gamma)
+        return -math.inf, a_hi - margin
+    keep_lo = min(a_lo, gamma)
+    a_lo = keep_lo
     if any_lo:
         a_lo = max(a_lo, gamma)
+    if keep_lo <= keep_hi:
+        a_hi = max(a_hi, keep_lo)
+        a_lo = min(a_lo, keep_hi)
+    a_hi -= margin
     a_lo += margin
     if a_lo > a_hi:
         a_lo = a_hi
