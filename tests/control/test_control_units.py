@@ -78,6 +78,44 @@ def test_cost_assembly_matches_brute_force() -> None:
         assert L(u) - L0 == pytest.approx(TS**2 * quad, rel=1e-9, abs=1e-15)
 
 
+def test_the_slack_weight_is_weighed_against_the_cost_over_ts_squared() -> None:
+    """The decision of docs/controller.md ("Soft bounds"): stage 1 minimises L/Ts² + ρε², i.e. the
+    paper's (39) L + ρ_p ε² with ρ_p = Ts²·ρ. A soft row g·u ≤ h that the cost's optimum violates: the
+    QP's slack is the KKT solution of L + Ts²ρε² (the paper's with ρ itself is 1/Ts² times stiffer)."""
+    from forceskills.control.qp import TwoStageQP
+
+    rng = np.random.default_rng(5)
+    n = m = 2
+    J = rng.normal(size=(m, n))
+    qp, qv, qpv = np.full(m, 1.0), np.full(m, 0.1), np.zeros(m)
+    c_p, c_v = np.zeros(m), np.array([-0.05, 0.02])  # the reference runs ahead: u* ≠ 0
+    H, f = np.zeros((n, n)), np.zeros(n)
+    tracking_cost(J, c_p, c_v, qp, qv, qpv, np.zeros(m), np.zeros(m), TS, H, f)
+    u_free = np.linalg.solve(H, -f)
+    g = rng.normal(size=n)
+    h = float(g @ u_free) - 1.0  # the free optimum violates the row by 1
+    rho = 3.0
+    tq = TwoStageQP(n)
+    big = np.full(n, 1e6)
+    u, eps, r = tq.stage1(H, f, -big, big, g[None, :], np.array([h]), np.array([True]), np.array([rho]))
+    assert r.ok and eps.shape == (1,)
+
+    def kkt(Hl: np.ndarray, fl: np.ndarray, w: float) -> float:  # min ½uᵀHu + fᵀu + wε², g·u − ε = h
+        A = np.zeros((n + 2, n + 2))
+        A[:n, :n] = Hl
+        A[n, n] = 2.0 * w
+        A[:n, n + 1] = g
+        A[n, n + 1] = -1.0
+        A[n + 1, :n] = g
+        A[n + 1, n] = -1.0
+        return float(np.linalg.solve(A, np.r_[-fl, 0.0, h])[n])
+
+    paper_scaled = kkt(TS**2 * H, TS**2 * f, TS**2 * rho)  # L + (Ts²ρ) ε²
+    assert eps[0] == pytest.approx(paper_scaled, rel=1e-6)
+    assert eps[0] > 0.0
+    assert kkt(TS**2 * H, TS**2 * f, rho) < 1e-3 * eps[0]  # ρ as the paper's would be far stiffer
+
+
 # --------------------------------------------------------- admittance (13)-(15)
 def test_admittance_step_by_hand() -> None:
     adm = AdmittanceFilter(2)
@@ -107,17 +145,27 @@ def test_admittance_steady_velocity_is_force_over_damping() -> None:
 
 # ------------------------------------------------------- joint limits (5)-(7)
 def _viable(q: float, v: float, qmin: float, qmax: float, vmax: float, amax: float) -> bool:
-    brake = v * abs(v) / (2 * amax)
-    return qmin - 1e-12 <= q + brake and q + brake <= qmax + 1e-12 and abs(v) <= vmax + 1e-12
+    """Inside the set: the joint can stop before each limit it moves toward, and it is within both limits
+    (q̇·|q̇| alone admitted q > q_max moving away fast; issue 15's stop 30)."""
+    up = q + max(v, 0.0) ** 2 / (2 * amax)
+    down = q - min(v, 0.0) ** 2 / (2 * amax)
+    return qmin - 1e-12 <= down and up <= qmax + 1e-12 and abs(v) <= vmax + 1e-12
 
 
-def test_joint_bounds_against_brute_force() -> None:
+@pytest.mark.parametrize("near", [False, True])
+def test_joint_bounds_against_brute_force(near: bool) -> None:
+    """Random states, and (``near``) states within 1e-4 rad of a limit moving away from it at up to
+    0.1 rad/s, where a braking distance taken as q̇·|q̇| would let the next q cross the limit."""
     rng = np.random.default_rng(2)
     qmin, qmax, vmax, amax = -1.0, 1.2, 2.0, 10.0
     checked = 0
     for _ in range(300):
         q = rng.uniform(qmin, qmax)
         v = rng.uniform(-vmax, vmax)
+        if near:
+            side = rng.choice([-1.0, 1.0])
+            q = (qmax if side > 0 else qmin) - side * rng.uniform(0.0, 1e-4)
+            v = -side * rng.uniform(0.0, 0.1)
         if not _viable(q, v, qmin, qmax, vmax, amax):
             continue
         lo, hi = joint_acceleration_bounds(np.array([q]), np.array([v]), np.array([qmin]), np.array([qmax]),
@@ -238,6 +286,41 @@ def test_true_state_stays_invariant_under_bounded_noise() -> None:
             assert _true_phi_next(F, xd, a, K, b, False) <= 1e-9
         checked += 1
     assert checked > 500
+
+
+@pytest.mark.parametrize("bound", [NOISY, ForceBound(0.2, 0.5, 1300.0, 1600.0, direction=1, gamma=0.05, noise=0.03,
+                                                  model_error=(2e-4, 0.0))])
+def test_a_retreat_forced_by_a_noisy_vertex_keeps_the_lower_bound(bound: ForceBound) -> None:
+    """Brute force at the speeds a force that falls fast has (up to 10 mm/s, the retreat after a press):
+    a true state inside both sets stays inside both, for the compiled bound the controller uses and the
+    reference alike. The retreat at γx that a vertex above F_max forces (32) yielded to nothing: with
+    the force already falling it drove a vertex of the F_min side out, "the upper bound wins" set
+    ξ̈ = −γx, and the true state left the F_min set (issue 15's stop 30: 34 of 20 000 draws, the true
+    force 0.185 N against F_min = 0.2 N on the kinematic plant)."""
+    from forceskills.control.force_bounds import vertices
+    from forceskills.control.kernels import robust_bounds
+
+    K_, dF_, v1_, v2_ = vertices(bound)
+    rng = np.random.default_rng(1)
+    checked = 0
+    for _ in range(20000):
+        K = rng.uniform(bound.k_min, bound.k_max)
+        F = rng.uniform(bound.f_min, bound.f_max)
+        xd = rng.uniform(-1e-2, 1e-2)
+        if (phi_max(F, K * xd, bound.f_max, K * bound.gamma) > 0
+                or phi_min(F, K * xd, bound.f_min, K * bound.gamma) > 0):
+            continue  # only true states inside both sets
+        meas = F + rng.uniform(-bound.noise, bound.noise)
+        ref = robust_acceleration_bounds(meas, xd, TS, bound)
+        a_lo, a_hi = robust_bounds(meas, xd, TS, K_, dF_, v1_, v2_, bound.f_min, bound.f_max, bound.gamma, True,
+                                   ROW_MARGIN)
+        assert (a_lo, a_hi) == pytest.approx(ref, rel=1e-12, abs=1e-12)
+        assert a_lo <= a_hi
+        for a in (a_lo, a_hi, 0.5 * (a_lo + a_hi)):
+            assert _true_phi_next(F, xd, a, K, bound, True) <= 1e-9, (F, xd, K, meas, a)
+            assert _true_phi_next(F, xd, a, K, bound, False) <= 1e-9, (F, xd, K, meas, a)
+        checked += 1
+    assert checked > 5000
 
 
 def test_robust_bound_on_the_boundary_is_minus_gamma() -> None:

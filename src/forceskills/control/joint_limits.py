@@ -3,7 +3,7 @@
 For each joint the state (q, q̇) must stay in the set where the joint can
 still stop before its position limit braking at a_max,
 
-    Φ(q, q̇) = q + q̇·|q̇| / (2·a_max) − q_max ≤ 0   (and the mirror for q_min),
+    Φ(q, q̇) = q + max(q̇, 0)² / (2·a_max) − q_max ≤ 0   (and the mirror for q_min),
 
 the relative-degree-2 invariance function, plus |q̇| ≤ q̇_max (relative
 degree 1) and |q̈| ≤ q̈_max (relative degree 0). For the double integrator
