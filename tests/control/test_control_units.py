@@ -394,8 +394,9 @@ def test_vertices_bound_the_reachable_set() -> None:
         v2 = rng.uniform(-b.model_error[1], b.model_error[1], 300)
         Fs = F + dF + Ks * TS * xd + 0.5 * Ks * TS**2 * a + v1
         Fds = Ks * xd + Ks * TS * a + v2
-        # the braking capacity K·γ of a sample lies between the vertices' ones; use the
-        # smallest (Kmin·γ) for a conservative check of the convex-hull argument
-        for x, y in zip(Fs, Fds):
-            assert phi_max(x, y, b.f_max, b.k_max * b.gamma) <= worst_hi + 1e-12
-            assert phi_min(x, y, b.f_min, b.k_max * b.gamma) <= worst_lo + 1e-12
+        # each sample with its own braking capacity K·γ: Φ is jointly convex in (K, ΔF, v) (Ḟ²/K is
+        # a perspective), so the vertices bound it (the comment here said K_min·γ, the code used
+        # K_max·γ, the least conservative capacity)
+        for x, y, k in zip(Fs, Fds, Ks):
+            assert phi_max(x, y, b.f_max, k * b.gamma) <= worst_hi + 1e-12
+            assert phi_min(x, y, b.f_min, k * b.gamma) <= worst_lo + 1e-12
