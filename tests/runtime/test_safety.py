@@ -95,6 +95,30 @@ def test_measurement_check_names_the_joint_and_the_value() -> None:
     assert not c.check(q, np.zeros(7), None) and "inconsistent" in c.problem
 
 
+def test_an_absurd_finite_torque_is_a_bad_sample() -> None:
+    """|τ| above twice the model's effort, or above tau_abs_max where the model has none (the YuMi):
+    a finite 3e38 N·m (a garbled float32) fed the momentum observer, whose estimate stayed implausible
+    for over a second (the EGM run failed in wrench_unknown; issue 15's stop 30)."""
+    from forceskills.robots.loader import load_robot
+
+    panda = load_robot("panda")
+    c = MeasurementCheck(tuple(panda.joint_names), panda.q_min, panda.q_max, panda.v_max, TS, SafetyLimits(),
+                         panda.tau_max)
+    q0 = 0.5 * (panda.q_min + panda.q_max)
+    tau = 1.99 * panda.tau_max
+    assert c.check(q0, np.zeros(7), tau), c.problem
+    tau[4] = 2.01 * panda.tau_max[4]
+    assert not c.check(q0, np.zeros(7), tau)
+    assert c.problem == "joint panda_joint5: |τ| implausibly large (24.12)"
+    yumi = MeasurementCheck(tuple(ROBOT.joint_names), ROBOT.q_min, ROBOT.q_max, ROBOT.v_max, TS, SafetyLimits(),
+                            ROBOT.tau_max)
+    assert not np.isfinite(ROBOT.tau_max).any()
+    assert yumi.check(Q0, np.zeros(7), np.full(7, 9.9e3))
+    assert not yumi.check(Q0, np.zeros(7), np.full(7, 3e38)) and "|τ| implausibly large (3e+38)" in yumi.problem
+    with pytest.raises(ConfigError, match="tau_abs_max"):
+        SafetyLimits(tau_abs_max=0.0)
+
+
 def test_wrench_check_magnitude_jump_and_nan() -> None:
     ctrl = _controller()
     c = WrenchCheck(ctrl.axis_names, np.array([ctrl.axis_angular(i) for i in range(6)]), SafetyLimits())

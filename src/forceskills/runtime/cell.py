@@ -112,7 +112,7 @@ class Cell:
         c, rob = self.controller, self.controller.robot
         self.limits = limits
         self.measurement_check = MeasurementCheck(tuple(rob.joint_names), rob.q_min, rob.q_max, rob.v_max,
-                                                  self.ts, limits)
+                                                  self.ts, limits, rob.tau_max)
         self.wrench_check = WrenchCheck(c.axis_names, np.array([c.axis_angular(i) for i in range(c.m)]), limits)
         self.command_check = CommandCheck(rob.q_min, rob.q_max, rob.v_max, rob.a_max, self.ts, limits)
         self._max_unknown = max(1, int(math.ceil(limits.max_unknown_wrench_s / self.ts - 1e-9)))

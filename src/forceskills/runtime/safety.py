@@ -3,7 +3,7 @@
 :class:`MeasurementCheck` judges every sample of the robot: q and q̇ finite,
 q within the joint limits plus ``q_margin_rad``, |q̇| within (1 + ``v_margin``)·q̇_max,
 q̇ consistent with the change of q over the period, τ finite where the robot
-has it. A bad sample is never integrated from: the cell holds (brakes from the
+has it and |τ| within (1 + ``tau_margin``)·τ_max (and ``tau_abs_max``). A bad sample is never integrated from: the cell holds (brakes from the
 last valid command within the acceleration bounds), and ``max_bad_samples``
 bad samples in a row end the program in the failure state ``measurement``,
 with the joint and the value named.
@@ -65,6 +65,12 @@ class SafetyLimits:
     v_margin: float = 0.5
     #: |Δq/Ts − ½(q̇_k + q̇_{k−1})| above this share of q̇_max is an inconsistent sample
     v_consistency: float = 0.5
+    #: a measured |τ| above (1 + tau_margin)·τ_max (the model's effort, where it has one) is implausible
+    tau_margin: float = 1.0
+    #: and above this on any joint (N·m or N; a robot file without efforts): no arm this drives measures
+    #: more, and a finite absurd torque (a float32 3e38 from a garbled datagram) fed to the momentum
+    #: observer poisoned its estimate for over a second
+    tau_abs_max: float = 1.0e4
     #: consecutive bad joint samples that end the program (``measurement``)
     max_bad_samples: int = 5
     #: largest plausible |µ| on a linear axis (N) and on an angular one (N·m)
@@ -79,8 +85,8 @@ class SafetyLimits:
     command_tolerance: float = 1e-6
 
     def __post_init__(self) -> None:
-        for k in ("q_margin_rad", "v_margin", "v_consistency", "force_max_N", "torque_max_Nm", "force_jump_N",
-                  "torque_jump_Nm", "max_unknown_wrench_s", "command_tolerance"):
+        for k in ("q_margin_rad", "v_margin", "v_consistency", "tau_margin", "tau_abs_max", "force_max_N",
+                  "torque_max_Nm", "force_jump_N", "torque_jump_Nm", "max_unknown_wrench_s", "command_tolerance"):
             v = getattr(self, k)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"safety limit {k} must be a positive number, got {v!r}")
@@ -92,10 +98,13 @@ class MeasurementCheck:
     """Is a joint sample plausible? (preallocated; the names of the joints for the messages)."""
 
     def __init__(self, joint_names: tuple[str, ...], q_min: np.ndarray, q_max: np.ndarray, v_max: np.ndarray,
-                 ts: float, limits: SafetyLimits) -> None:
+                 ts: float, limits: SafetyLimits, tau_max: np.ndarray | None = None) -> None:
         self.names = joint_names
         n = len(joint_names)
         self.ts = float(ts)
+        effort = np.full(n, np.inf) if tau_max is None else np.asarray(tau_max, dtype=float)
+        #: the largest plausible |τ| per joint
+        self.tau_hi = np.minimum(effort * (1.0 + limits.tau_margin), limits.tau_abs_max)
         self.lo = np.asarray(q_min, dtype=float) - limits.q_margin_rad
         self.hi = np.asarray(q_max, dtype=float) + limits.q_margin_rad
         self.v_hi = np.asarray(v_max, dtype=float) * (1.0 + limits.v_margin)
@@ -118,8 +127,8 @@ class MeasurementCheck:
         #: what the last bad sample was (joint, what, value), for the failure message
         self.problem = ""
         # the kernel compiled before any loop (a sample's arrays: float64, contiguous, as the boundary's)
-        prepare(_k.measurement_ok, self._b, self._c, self._no_tau, False, self.lo, self.hi, self.v_hi, self.v_cons,
-                self._q_prev, self._v_prev, False, self.ts)
+        prepare(_k.measurement_ok, self._b, self._c, self._no_tau, False, self.tau_hi, self.lo, self.hi, self.v_hi,
+                self.v_cons, self._q_prev, self._v_prev, False, self.ts)
 
     def forget(self) -> None:
         """The next sample has no predecessor (a new program: no consistency test across the pause)."""
@@ -157,8 +166,8 @@ class MeasurementCheck:
             self._gap += 1
             return False
         ts = self.ts * (self._gap + 1)
-        if _k.measurement_ok(q, v, self._no_tau if tau is None else tau, tau is not None, self.lo, self.hi,
-                             self.v_hi, self.v_cons, self._q_prev, self._v_prev, self._have_prev, ts):
+        if _k.measurement_ok(q, v, self._no_tau if tau is None else tau, tau is not None, self.tau_hi, self.lo,
+                             self.hi, self.v_hi, self.v_cons, self._q_prev, self._v_prev, self._have_prev, ts):
             self._have_prev = True  # the kernel kept (q, q̇) as the previous sample
             self._gap = 0
             if t is not None:
@@ -180,6 +189,8 @@ class MeasurementCheck:
             return self._fail(v, ~np.isfinite(v), "q̇")
         if tau is not None and not np.isfinite(tau).all():
             return self._fail(tau, ~np.isfinite(tau), "τ")
+        if tau is not None and (np.abs(tau) > self.tau_hi).any():
+            return self._fail(tau, np.abs(tau) > self.tau_hi, "|τ| implausibly large")
         bad = self._bad
         np.less(q, self.lo, out=bad)
         if bad.any():

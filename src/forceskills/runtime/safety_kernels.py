@@ -17,19 +17,19 @@ from numba import njit
 
 
 @njit(cache=True, nogil=True)
-def measurement_ok(q: np.ndarray, v: np.ndarray, tau: np.ndarray, has_tau: bool, lo: np.ndarray, hi: np.ndarray,
-                   v_hi: np.ndarray, v_cons: np.ndarray, q_prev: np.ndarray, v_prev: np.ndarray, have_prev: bool,
-                   ts: float) -> bool:  # pragma: no cover - compiled
-    """:meth:`MeasurementCheck.check`'s verdict: q, q̇ (and τ) finite, q within [lo, hi], |q̇| ≤ v_hi,
-    and (with a previous sample) |Δq/Ts − ½(q̇ + q̇_prev)| ≤ v_cons. A plausible sample becomes the
-    previous one (q_prev, v_prev)."""
+def measurement_ok(q: np.ndarray, v: np.ndarray, tau: np.ndarray, has_tau: bool, tau_hi: np.ndarray,
+                   lo: np.ndarray, hi: np.ndarray, v_hi: np.ndarray, v_cons: np.ndarray, q_prev: np.ndarray,
+                   v_prev: np.ndarray, have_prev: bool, ts: float) -> bool:  # pragma: no cover - compiled
+    """:meth:`MeasurementCheck.check`'s verdict: q, q̇ (and τ) finite, |τ| ≤ tau_hi, q within [lo, hi],
+    |q̇| ≤ v_hi, and (with a previous sample) |Δq/Ts − ½(q̇ + q̇_prev)| ≤ v_cons. A plausible sample
+    becomes the previous one (q_prev, v_prev)."""
     n = q.shape[0]
     for i in range(n):
         if not (math.isfinite(q[i]) and math.isfinite(v[i])):
             return False
     if has_tau:
         for i in range(tau.shape[0]):
-            if not math.isfinite(tau[i]):
+            if not math.isfinite(tau[i]) or abs(tau[i]) > tau_hi[i]:
                 return False
     for i in range(n):
         if q[i] < lo[i] or q[i] > hi[i] or abs(v[i]) > v_hi[i]:

@@ -10,6 +10,8 @@ cycles, a fault corrupts what the loop receives:
 ``nan_v``          one follower joint's measured velocity reads NaN
 ``big_v``          every follower joint's measured velocity reads 10·q̇_max
 ``outside_limits`` one follower joint's position reads 0.5 rad beyond its limit
+``huge_tau``       one follower joint's measured motor torque reads 3·10³⁸ N·m
+                   (finite: a garbled float32 of a torque datagram)
 ``wrench_spike``   the estimated force along the insertion axis reads 1000 N
 ``wrench_dropout`` the whole estimated wrench reads NaN
 =================  ============================================================
@@ -37,7 +39,9 @@ from forceskills.runtime.safety import SafetyLimits
 from forceskills.runtime.wrench_source import WrenchSource
 from forceskills.scenarios.registry import Param, RunOptions, Scenario, ScenarioOutcome, register
 
-FAULTS = ("nan_q", "inf_q", "nan_v", "big_v", "outside_limits", "wrench_spike", "wrench_dropout")
+FAULTS = ("nan_q", "inf_q", "nan_v", "big_v", "outside_limits", "huge_tau", "wrench_spike", "wrench_dropout")
+#: a finite absurd torque: the largest float32 (what a garbled 4-byte torque field decodes to at worst)
+HUGE_TAU_NM = 3.0e38
 #: the follower joint the single-joint faults hit (the right arm's elbow, ABB axis 3)
 FAULT_JOINT = "yumi_joint_3_r"
 
@@ -65,6 +69,7 @@ class FaultyRobot:
         self.q_min, self.q_max, self.v_max = q_min, q_max, v_max
         n = len(robot.joint_names)
         self._m = Measurement(q=np.zeros(n), v=np.zeros(n), tau=None, time=0.0, health=Health())
+        self._tau = np.zeros(n)
         self.right = np.array([j.endswith("_r") for j in robot.joint_names])
         #: what reached the plant
         self.nonfinite_commands = 0
@@ -90,6 +95,10 @@ class FaultyRobot:
             np.copyto(m.v, 10.0 * self.v_max, where=self.right)
         elif self.fault == "outside_limits":
             m.q[j] = self.q_max[j] + 0.5
+        elif self.fault == "huge_tau" and meas.tau is not None:
+            self._tau[:] = meas.tau  # the plant's own array stays untouched
+            self._tau[j] = HUGE_TAU_NM
+            m.tau = self._tau
         self.injected += 1
         return m
 
