@@ -211,6 +211,48 @@ def test_the_panda_diagonals_come_to_rest_on_their_line(direction: tuple[float, 
     assert m["progress_m"] > 0.2, m
 
 
+@pytest.mark.parametrize("phi0, dphi", [(-0.15, 0.3), (0.15, -0.3)])
+def test_an_angular_line_across_pi_keeps_its_direction(phi0: float, dphi: float) -> None:
+    """φ and θ moved together past their joints' speed (the split runs), φ crossing ±π (the YuMi's
+    START_POSE has φ = π). The line's start was not unwrapped with the position and the target: after
+    the crossing its direction turned by 2π and the motion went 9.7° (4.3°) off its line and ended 3.1°
+    (3.3°) short in θ (found by an audit at issue 15's stop 30)."""
+    from forceskills.robots.ik import solve_task_ik
+    from forceskills.scenarios.cells import make_kinematic_cell
+    from forceskills.scenarios.controller_scenarios import _Q_GUESS, START_POSE
+
+    def wrap(a: float) -> float:
+        return math.atan2(math.sin(a), math.cos(a))
+
+    robot, task = _yumi_right()
+    pose = START_POSE + np.array([0.0, 0.0, 0.0, phi0, 0.4, 0.0])
+    pose[3] = wrap(pose[3])
+    ctrl = ReactiveForceController(robot, [task])
+    sim = make_kinematic_cell(ctrl, solve_task_ik(task, pose, _Q_GUESS))
+    q, v, _ = sim.cell.read()
+    ctrl.evaluate_tasks(q, v)
+    x0 = ctrl.x.copy()
+    dth = 0.15
+    lim = Limits(8.0, 80.0, 2000.0)
+    ctrl.set_command("tcp.phi", AxisCommand(Mode.P, wrap(x0[3] + dphi), limits=lim))
+    ctrl.set_command("tcp.theta", AxisCommand(Mode.P, x0[4] + dth, limits=lim))
+    d = np.array([dphi, dth]) / math.hypot(dphi, dth)
+    phi, prev, dev, crossed, scaled = x0[3], x0[3], 0.0, False, 0
+    for _ in range(500):
+        q, v, mu = sim.cell.read()
+        res = ctrl.step(q, v, mu)
+        assert res.ok, res.reason
+        sim.cell.write(res.q_next, res.v_next)
+        crossed = crossed or abs(ctrl.x[3] - prev) > math.pi
+        phi += wrap(ctrl.x[3] - prev)
+        prev = ctrl.x[3]
+        dev = max(dev, abs((phi - x0[3]) * d[1] - (ctrl.x[4] - x0[4]) * d[0]))
+        scaled += res.scaled
+    assert crossed and scaled > 100  # it crossed ±π, slowed along its line
+    assert math.degrees(dev) < 1.0, math.degrees(dev)
+    assert abs(math.degrees(ctrl.x[4] - x0[4] - dth)) < 1.0
+
+
 def test_unreachable_rejects_a_zero_direction() -> None:
     with pytest.raises(ConfigError, match="must not all be zero"):
         run_scenario("unreachable", {"dir_x": 0.0})

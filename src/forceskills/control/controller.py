@@ -664,6 +664,10 @@ class ReactiveForceController:
                 self._stall_armed = False
             return u
         self._stall_armed = True
+        if self._any_angular_p:  # the line's start in the turn of the position, as its target (an
+            # Euler angle crossing ±π moved the position and the target by 2π, not the start: the line
+            # turned by 2π and the split steered the motion onto it, 9.7° off and short by 3°)
+            wrap_to_nearest(self._line_start, self.x, self._angular_p)
         groups = self._motion_groups
         stalled = False
         perp_rows: list[np.ndarray] = []
