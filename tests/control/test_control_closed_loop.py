@@ -159,17 +159,26 @@ def test_stage2_keeps_stage1_task_acceleration(seed: int) -> None:
 
 
 def test_mode_change_gives_no_velocity_jump() -> None:
+    from forceskills.robots.ik import solve_task_ik
+    from forceskills.scenarios.controller_scenarios import _Q_GUESS
+
     ctrl = _controller()
-    cell = make_kinematic_cell(ctrl, Q0)
+    # away from the wrist singularity that Q0 sits next to (q6 = 0.03 rad: there the joints' own
+    # acceleration limits, not the switch, swing the TCP; docs/controller.md, "run back")
+    q_start = solve_task_ik(TASK, START_POSE + np.array([0.0, 0.0, 0.0, 0.0, 0.4, 0.0]), _Q_GUESS)
+    assert abs(q_start[5]) > 0.3
+    cell = make_kinematic_cell(ctrl, q_start)
     z = ctrl.axis("tcp.z")
     x = ctrl.axis("tcp.x")
     ctrl.set_command(z, AxisCommand(Mode.V, -0.05))
     dv: list[float] = []
     prev = [np.zeros(7)]
+    xdot: list[np.ndarray] = []
 
     def check(q: np.ndarray, v: np.ndarray, res) -> None:
         dv.append(float(np.max(np.abs(res.v_next - prev[0]) / (ROBOT.a_max * ctrl.ts))))
         prev[0] = res.v_next.copy()
+        xdot.append(ctrl.xdot[[x, z]].copy())
 
     _run(cell, ctrl, 100, check)
     # V -> P on z, P -> V+A on x, in one cycle
@@ -177,6 +186,11 @@ def test_mode_change_gives_no_velocity_jump() -> None:
     ctrl.set_command(x, AxisCommand(Mode.V, 0.02, admittance=Admittance(0.2, 15.0)))
     _run(cell, ctrl, 100, check)
     assert max(dv) <= 1.0 + 1e-9  # never more than a_max * Ts per cycle on any joint
+    # and the TCP itself: across the switch its velocity changes at the axes' own acceleration limit
+    # (Limits' 1 m/s²), not in a step (the joints' bound alone held for any u the QP gave: a stage 1
+    # returning ±1e4 rad/s² passed the line above; issue 15's stop 30)
+    acc = np.abs(np.diff(np.array(xdot), axis=0)).max(axis=0) / ctrl.ts
+    assert acc.max() <= 1.0 * 1.05, acc
 
 
 def test_start_outside_joint_limits_is_feasible_and_returns() -> None:
