@@ -125,6 +125,42 @@ def test_a_jam_is_backed_off_and_retried() -> None:
     assert rep["success"] and m["inserted"] and m["insertion_recoveries"] == 1
 
 
+def test_a_plunger_beside_the_bore_has_no_insertion_time() -> None:
+    """x = 9 mm at 150 mm/s: the plunger slides off the body and its tip passes the bottom's depth
+    19 mm beside the bore axis. It is not at the bottom: no insertion time and no bottom split (it
+    reported 6.84 s, a 0.039 N "impact", the plunger's own weight, and a 6.5 N "press"; found by an
+    audit at issue 15's stop 30). The force before is still measured."""
+    rep = _peg(x_offset_mm=9.0, speed_mm_s=150.0)
+    m = rep["metrics"]
+    assert not rep["success"] and not m["inserted"] and m["insertion_lateral_mm"] > 5.0
+    assert math.isnan(m["insertion_time_s"])
+    assert math.isnan(m["bottom_impact_N"]) and math.isnan(m["bottom_press_max_N"])
+    assert math.isnan(m["press_at_release_N"])
+    assert m["misalignment_force_max_N"] > 1.0
+
+
+def test_the_time_above_f_max_is_the_time_spent_above_it() -> None:
+    """One 4 ms sample above F_max 3 s into the rotation is 4 ms, not the 3.004 s from the rotation's
+    start to it (the metric was that span; found by an audit at issue 15's stop 30)."""
+    from types import SimpleNamespace
+
+    from forceskills.scenarios.assembly_scenarios import _cap_metrics
+
+    n = 1500
+    t = np.arange(n) * 0.004
+    ser = {k: np.zeros(n) for k in ("F_bayonet_N", "Fz_est_N", "Tz_true_Nm")}
+    ser["t"] = t
+    ser["F_bayonet_N"][:] = 0.4
+    ser["F_bayonet_N"][750] = 0.55
+    ser["F_bayonet_N"][751] = 0.51
+    ser["Fz_est_N"][:] = -0.4
+    trace = [{"t": 0.0, "state": "screw"}, {"t": t[-1] + 0.004, "state": "stop_rotation"},
+             {"t": t[-1] + 0.01, "state": "release_cap"}]
+    out = _cap_metrics(trace, ser, ["screw"] * n, True, SimpleNamespace(world=SimpleNamespace(), ts=0.004), 0.2, 0.5)
+    assert out["time_above_f_max_s"] == pytest.approx(0.008)
+    assert out["force_max_N"] == pytest.approx(0.55)
+
+
 def test_a_jam_that_holds_fails_with_the_plunger_in_the_hand() -> None:
     """A jam the retry cannot clear (0.05 mm of clearance, phi = 8 deg) ends the program in 'failed'
     with the plunger still held: it is never released half in."""

@@ -48,8 +48,11 @@ SCREW_RELEASE = ("release", "release_cap")
 SEARCH = ("search_back", "search_forward", "engage")
 #: the entry transient of the force-constrained rotation excluded from the *_settled metrics
 ENTRY_S = 0.1
-#: the plunger's tip is at the bottom when within this of the bore's depth (mm)
+#: the plunger's tip is at the bottom when within this of the bore's depth (mm)...
 AT_BOTTOM_MM = 0.2
+#: ...and within this of the bore's axis (mm; the clearance is 0.3 mm): a tip that passed the bottom's
+#: depth beside the body is not at the bottom (it gave an insertion time and a "bottom impact")
+ON_AXIS_MM = 1.0
 #: the bottom impact: the force over this long after the tip reaches the bottom (s); the observer
 #: (1/K_R = 17 ms) and the stopping motion are over by then, what follows is the press
 IMPACT_S = 0.1
@@ -176,7 +179,8 @@ def _insertion_metrics(trace: list[dict[str, Any]], s: dict[str, np.ndarray], st
     """Metrics of the insertion phase, from the first compliant insertion to the release of the plunger.
 
     ``insertion_time_s``: until the tip reaches the bottom (within ``AT_BOTTOM_MM`` of ``bottom_mm``,
-    the bore's depth; the paper's ~1.25 s, its Stopping motion starts there); without a depth, until
+    the bore's depth, and ``ON_AXIS_MM`` of its axis; the paper's ~1.25 s, its Stopping motion starts
+    there; NaN when it never does); without a depth, until
     the last stop before the release. The true force (norm of the linear wrench) is split at that
     moment: ``misalignment_force_max_N`` before it (the chamfer, the walls, a jam),
     ``bottom_impact_N`` over the ``IMPACT_S`` after it, ``bottom_press_max_N`` from then to the
@@ -205,6 +209,9 @@ def _insertion_metrics(trace: list[dict[str, Any]], s: dict[str, np.ndarray], st
     depth = s.get("tip_depth_mm")
     if bottom_mm is not None and depth is not None and mask.any():
         at = mask & (depth >= bottom_mm - AT_BOTTOM_MM)
+        lateral = s.get("tip_lateral_mm")
+        if lateral is not None:
+            at &= lateral <= ON_AXIS_MM
         if at.any():
             t_bottom = float(t[at][0])
     t_ins = nan
@@ -324,8 +331,9 @@ def _cap_metrics(trace: list[dict[str, Any]], s: dict[str, np.ndarray], states: 
         settled = ts >= ts[0] + ENTRY_S
         fmax_settled = float(F[settled].max()) if settled.any() else float("nan")
         fmin_settled = float(F[settled].min()) if settled.any() else float("nan")
-        over = ts[F > screw_max]
-        entry_over = float(over.max() - ts[0] + cell.ts) if over.size else 0.0
+        # the time spent above F_max (samples above × Ts); it was the span from the rotation's start to
+        # the last sample above, which a single late excursion made seconds long
+        entry_over = float(np.count_nonzero(F > screw_max) * cell.ts)
     else:
         fmin = fmax = float("nan")
         lost = False
@@ -571,7 +579,7 @@ def _run(name: str, p: dict[str, Any], options: RunOptions,
             metrics["insertion_lateral_mm"] = lateral
             bore = float(sim.scene.geometry.bore_depth)
             # in the bore: deep enough and on its axis (the clearance is 0.3 mm)
-            metrics["inserted"] = bool(metrics["inserted"] and depth >= bore - 5.0 and lateral <= 1.0)
+            metrics["inserted"] = bool(metrics["inserted"] and depth >= bore - 5.0 and lateral <= ON_AXIS_MM)
     if name in ("cap-rotation", "pipette"):
         metrics.update(_cap_metrics(trace, s, rec.states, result.success, sim, 0.2, 0.5))
     if name in ("peg-in-hole", "pipette"):
