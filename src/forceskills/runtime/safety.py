@@ -3,8 +3,9 @@
 :class:`MeasurementCheck` judges every sample of the robot: q and q̇ finite,
 q within the joint limits plus ``q_margin_rad``, |q̇| within (1 + ``v_margin``)·q̇_max,
 q̇ consistent with the change of q over the period, τ finite where the robot
-has it and |τ| within (1 + ``tau_margin``)·τ_max (and ``tau_abs_max``). A bad sample is never integrated from: the cell holds (brakes from the
-last valid command within the acceleration bounds), and ``max_bad_samples``
+has it and |τ| within (1 + ``tau_margin``)·τ_max (and ``tau_abs_max``). A bad
+sample is never integrated from: the cell holds (brakes from the last valid
+command within the acceleration bounds), and ``max_bad_samples``
 bad samples in a row end the program in the failure state ``measurement``,
 with the joint and the value named.
 
