@@ -180,7 +180,7 @@ def test_hysteresis_stop_resume_stop(rig: Rig) -> None:
     st = np.array(rec.states)
     last_stop = np.flatnonzero(st == "stopping")
     assert np.all(np.abs(mu[last_stop[-50:]]) >= 0.5)
-    assert res.trace[4]["t"] - res.trace[3]["t"] == pytest.approx(0.2, abs=1.5 * TS)
+    assert res.trace[4]["t"] - res.trace[3]["t"] == pytest.approx(0.2, abs=1e-9)
 
 
 def test_mode_changes_do_not_jump_the_joint_velocity(rig: Rig) -> None:
@@ -231,10 +231,33 @@ def test_timeout_leads_to_the_failure_state(rig: Rig) -> None:
     assert not res.success
     assert res.final_state == "no_contact"
     assert res.trace[-1]["reason"] == "timeout 0.1 s"
-    assert res.trace[-1]["t"] == pytest.approx(0.1, abs=1.5 * TS)
+    assert res.trace[-1]["t"] == pytest.approx(0.1, abs=1e-9)
     check_trace(res.trace, prog)
     # a terminal state leaves every axis stopping (V, target 0)
     assert all(cmd.mode.value == "V" and cmd.target == 0.0 for cmd in c.commands)
+
+
+@pytest.mark.parametrize("entry, T", [(1.8, 0.2), (0.9, 0.1), (3.008, 1.0), (0.3, 0.2)])
+def test_time_guards_fire_on_time_whenever_the_state_was_entered(rig: Rig, entry: float, T: float) -> None:
+    """`timeout T`, `until time >= T` and `Wait T` last T/Ts cycles; a `for T` dwell true from the entry
+    one more (its clock starts at the first cycle that sees it true). The cell's clock adds Ts every
+    cycle: entered at 1.8 s, 50 cycles read 0.19999999999999996 s, and the guards fired a cycle late
+    (51, 26, 251 cycles; found by an audit at issue 15's stop 30)."""
+    from forceskills.skills import Fz, Success, Timeout, Until, Wait, time_in_state
+
+    c, _ = make(rig)
+    cell = make_kinematic_cell(c, rig.q0)
+    states: list[str] = []
+    prog = Program("t", (State("pre", Wait(10.0), (Timeout(entry, "a"),)),
+                         State("a", Wait(10.0), (Timeout(T, "b"),)),
+                         State("b", Wait(10.0), (Until(time_in_state >= T),)),
+                         State("c", Wait(T)),
+                         State("d", Wait(10.0), (Until(abs(Fz) >= 0.0, dwell=T),)),
+                         Success("done")))
+    res = run(prog, cell.cell, 20.0, on_cycle=lambda i: states.append(i.state))
+    assert res.success, res.trace
+    n = round(T / TS)
+    assert [states.count(s) for s in ("pre", "a", "b", "c", "d")] == [round(entry / TS), n, n, n, n + 1]
 
 
 def test_max_time_ends_the_run_unsuccessfully(rig: Rig) -> None:
@@ -280,7 +303,7 @@ def test_torque_guard_ends_a_rotation(rig: Rig) -> None:
     assert [e["reason"] for e in res.trace] == ["start", "until |Tz| >= 0.05 Nm", "done"]
     mu = np.array(rec.mu)[:, ipsi]
     k = rec.states.index("stopping")
-    assert abs(mu[k]) >= 0.05 and np.all(np.abs(mu[: k - 1]) < 0.05)
+    assert abs(mu[k]) >= 0.05 and np.all(np.abs(mu[:k]) < 0.05)
     # the rotation went the commanded way, and is at rest at the end
     assert cell.springs.true_wrench(cell.plant.q, cell.plant.v)[ipsi] < 0  # the spring pushes back against +psi
     assert abs(c.xdot[ipsi]) < 2e-2

@@ -62,6 +62,11 @@ from forceskills.skills.port import CellPort
 from forceskills.skills.program import Pose, Program, State, StateKind
 from forceskills.skills.vocabulary import SkillPlan, Stop, grippers_used, plan_parts
 
+#: the time in a state and a guard's dwell are compared with this much to spare (s): the cell's clock
+#: adds Ts every cycle, and after entering at 1.8 s, 50 cycles of 4 ms read 0.19999999999999996 s, so
+#: ``time >= 0.2 s``, ``timeout`` and ``Wait`` fired a cycle late for about 60 % of the entry times
+TIME_EPS = 1e-9
+
 
 class _Ctx:
     """BindContext over one controller and program."""
@@ -495,7 +500,7 @@ class Executor:
         """The transition that fires this cycle, as (target, reason), or None."""
         s = self.state
         inp = self.inputs
-        inp.t = t - self.t_entry
+        inp.t = t - self.t_entry + TIME_EPS
         for tr in s.transitions:
             if tr.reads_wrench and not wrench_known:
                 tr.since = math.nan  # an unknown wrench neither fires a guard nor keeps its dwell
@@ -505,7 +510,7 @@ class Executor:
                     return tr.target, tr.reason
                 if math.isnan(tr.since):
                     tr.since = t
-                if t - tr.since >= tr.dwell - 1e-12:
+                if t - tr.since >= tr.dwell - TIME_EPS:
                     return tr.target, tr.reason
             else:
                 tr.since = math.nan
