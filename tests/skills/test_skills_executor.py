@@ -310,6 +310,24 @@ def test_torque_guard_ends_a_rotation(rig: Rig) -> None:
     check_trace(res.trace, prog)
 
 
+@pytest.mark.parametrize("f_min", [0.0, 0.2])
+def test_a_lower_force_bound_is_inactive_before_contact(rig: Rig, f_min: float) -> None:
+    """No contact, a ForceBounded axis sent away from the press: the lower bound waits for a force
+    certainly above it. With F_min = 0 N and no noise box, F = 0 ≥ F_min switched it on in free space
+    and held the axis at 0.2 mm/s instead of 20 (found by an audit at issue 15's stop 30)."""
+    from forceskills.skills import Success, Until, time_in_state
+
+    c, _ = make(rig)
+    cell = make_kinematic_cell(c, rig.q0)
+    iz = c.axis("rel.z")
+    v: list[float] = []
+    prog = Program("fb", (State("s", ForceBounded("z", f_min, 5.0, 1e4, 2e4, direction=1, speed=-0.02),
+                                (Until(time_in_state >= 0.4),)), Success("done")))
+    res = run(prog, cell.cell, 1.0, on_cycle=lambda i: v.append(float(i.result.xdot[iz])))
+    assert res.success, res.trace
+    assert max(abs(x) for x in v) == pytest.approx(0.02, rel=1e-3)
+
+
 def test_force_bounded_rotation_keeps_the_contact_force_in_its_band(rig: Rig) -> None:
     """7.2 step 3: z force-bounded in [0.2, 0.5] N (K in [1300, 1600] N/m) while psi turns."""
     c, x0 = make(rig, COMPS6)

@@ -179,8 +179,9 @@ class ForceBoundConstraint:
             F = -sgn * s.mu[i]
             self.contact_force[i] = F
             # F_min is enforced once the force is certainly above it (every
-            # vertex of the noise and model-error box), never before contact
-            if F - fb.noise - fb.model_error[0] >= fb.f_min:
+            # vertex of the noise and model-error box), never before contact: strictly
+            # above, so F = 0 in free space does not switch on F_min = 0 without a noise box
+            if F - fb.noise - fb.model_error[0] > fb.f_min:
                 self._fmin_active[i] = True
             xi_dot = sgn * s.xdot[i]
             # robust_acceleration_bounds (29)-(32), compiled
