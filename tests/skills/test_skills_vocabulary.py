@@ -72,6 +72,9 @@ def test_skills_validate_their_parameters() -> None:
         MoveAlong("z", 0.0)
     with pytest.raises(ConfigError, match="speed 0.1 exceeds v_max 0.05"):
         MoveAlong("z", 0.1, v_max=0.05)
+    # the same for a force-bounded speed (it was capped at v_max without a word; issue 15's stop 30)
+    with pytest.raises(ConfigError, match="ForceBounded speed 0.1 exceeds v_max 0.05"):
+        ForceBounded("z", 0.2, 5.0, 1e4, 2e4, speed=-0.1, v_max=0.05)
     with pytest.raises(ConfigError, match="unknown axis"):
         Compliant("x w", mass=1, damping=1)
     with pytest.raises(ConfigError, match="on angular axes needs M_rot"):

@@ -518,7 +518,8 @@ class ForceBounded(_Limited, _Compliance):
     EXAMPLE: ClassVar[str] = ("ForceBounded +z [F_min = 0.2 N, F_max = 0.5 N, K_min = 1300 N/m, "
                               "K_max = 1600 N/m]")
     RULES: ClassVar[tuple[Rule, ...]] = _Compliance.RULES + (Ordered("F_min", "F_max"),
-                                                             Ordered("K_min", "K_max", strict=False))
+                                                             Ordered("K_min", "K_max", strict=False),
+                                                             WithinLimit("speed", ("v_max", "v_max_rot")))
 
     axis: str
     f_min: float = param("F_min", (D.FORCE, D.TORQUE), ValueRule.NONNEGATIVE,
