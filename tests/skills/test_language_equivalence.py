@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from forceskills.analysis.admittance_tuning import is_stable
-from forceskills.control.commands import DEFAULT_LINEAR_LIMITS
+from forceskills.control.commands import DEFAULT_LINEAR_LIMITS, Limits
 from forceskills.skills import load_program
 from forceskills.skills.shipped import CAP, INS, SHIPPED, cap_rotation, pipette, plunger_insertion
 
@@ -32,6 +32,20 @@ def test_every_example_has_a_python_twin() -> None:
     assert sorted(p.name for p in EXAMPLES.glob("*.task")) == sorted(SHIPPED)
 
 
+def _braking_distance(v0: float, v1: float, limits: Limits) -> float:
+    """Distance of Ruckig's jerk-limited velocity change v0 -> v1 from zero acceleration (the generator's)."""
+    from ruckig import ControlInterface, InputParameter, Ruckig, Trajectory
+
+    inp = InputParameter(1)
+    inp.control_interface = ControlInterface.Velocity
+    inp.current_position, inp.current_velocity, inp.current_acceleration = [0.0], [v0], [0.0]
+    inp.target_velocity, inp.target_acceleration = [v1], [0.0]
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [limits.v_max], [limits.a_max], [limits.j_max]
+    tr = Trajectory(1)
+    Ruckig(1).calculate(inp, tr)
+    return float(tr.at_time(tr.duration)[0][0])
+
+
 def test_paper_parameters() -> None:
     """Sections 6.3 and 7.3, in SI, and the departures docs/simulation.md documents."""
     assert (INS.speed, INS.M_rot, INS.D_rot, INS.f_up, INS.f_down, INS.settle) == (0.075, 0.1, 15.0, 1.0, 0.5, 0.2)
@@ -41,8 +55,10 @@ def test_paper_parameters() -> None:
     assert is_stable(INS.M, INS.D, 8750.0, 0.004, loop="paper")
     assert not is_stable(0.2, 15.0, 8750.0, 0.004, loop="paper")
     # the last millimetres at 10 mm/s: they start 6 mm before the bottom (1 mm beyond z_bottom), more than the
-    # 75 -> 10 mm/s braking at the controller's default 1 m/s2 takes (2.8 mm)
-    braking = (INS.speed**2 - INS.v_seat**2) / (2.0 * DEFAULT_LINEAR_LIMITS.a_max)
+    # 75 -> 10 mm/s braking within the controller's default limits takes: 4.89 mm, jerk-limited (Ruckig's
+    # own profile; the jerk-free (v0² - v1²)/2a = 2.76 mm this test computed before ignored the jerk limit)
+    braking = _braking_distance(INS.speed, INS.v_seat, DEFAULT_LINEAR_LIMITS)
+    assert braking == pytest.approx(4.89e-3, abs=1e-5)
     assert INS.v_seat == 0.01 and braking < (INS.z_bottom + 0.001) - INS.z_seat
     assert (CAP.speed, CAP.M, CAP.M_rot, CAP.D, CAP.D_rot) == (0.001, 0.5, 0.2, 40.0, 50.0)
     assert (CAP.F_min, CAP.F_max, CAP.K_min, CAP.K_max) == (0.2, 0.5, 1300.0, 1600.0)

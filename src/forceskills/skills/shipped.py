@@ -109,7 +109,8 @@ def compliant_insertion(p: InsertionParams = INS) -> Skill:
 
 
 def ins_stop(p: InsertionParams = INS) -> Skill:
-    """Stopping motion: z decelerates to 0 at a_stop, (x, y, phi, theta) stay compliant."""
+    """Stopping motion: z decelerates to 0 within a_stop (not reached under the default jerk limit:
+    docs/simulation.md), (x, y, phi, theta) stay compliant."""
     return Stop(("z",), a_max=p.a_stop) + ins_compliance(p)
 
 
