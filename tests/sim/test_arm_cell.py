@@ -174,3 +174,40 @@ def test_refusals_are_one_line() -> None:
         make_arm_cell({"robot": str(erd(f)), "ee": "tool0", "q_start": "0,0,0"})
     with pytest.raises(ConfigError, match="only with robot=PATH"):
         run_scenario("peg-in-hole", {"ee": "tool0"})
+
+
+@pytest.mark.parametrize("arm", ["panda-cell", "ur5", "xarm7"])
+def test_the_true_wrench_is_a_known_force_on_the_peg(arm: str) -> None:
+    """A known force on the held peg at its tip (MuJoCo's xfrc_applied, the arm holding still): the truth's
+    change is that force in the hole frame, with no moment at the tip, and the sensorless estimate agrees.
+    The Panda cell's truth (WeldTorqueTruth) and the xArm7's (ConstraintTorqueTruth: its file has joint
+    friction). Before this test only z was checked: a truth mirrored, turned 90° about the hole's axis or
+    without its lateral part passed every arm-file test (found by an audit at issue 15's stop 30)."""
+    if arm == "panda-cell":
+        sim = make_arm_cell({"robot": "panda"})
+    else:
+        f, ee, extra = ARMS[arm]
+        sim = make_arm_cell({"robot": str(erd(f)), "ee": ee, **extra})
+    m, d = sim.plant.model, sim.plant.data
+    peg = m.body("plunger").id
+    q, _, _ = sim.cell.read()
+    q0 = q.copy()
+    zero = np.zeros(len(q0))
+
+    def hold(cycles: int, force: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        for _ in range(cycles):
+            d.xfrc_applied[peg, :3] = force
+            d.xfrc_applied[peg, 3:] = np.cross(d.xpos[peg] - d.xipos[peg], force)  # the force at the tip
+            sim.cell.write(q0, zero)
+            sim.cell.read()
+        return sim.true_wrench().copy(), sim.cell.mu.copy()
+
+    t0, e0 = hold(100, np.zeros(3))
+    F = np.array([1.0, -0.5, 2.0])  # world
+    t1, e1 = hold(150, F)
+    R = sim.controller.robot.frame_pose(q0, "hole")[:3, :3]  # the hole frame (the arm's base is the world's)
+    expected = R.T @ F
+    assert np.abs((t1 - t0)[:3] - expected).max() < 1e-3, (t1 - t0, expected)
+    assert np.abs((t1 - t0)[3:]).max() < 1e-3
+    if arm != "xarm7":  # the xArm7's estimate reads these 1-2 N·m as its joints' friction (its dead zone)
+        assert np.abs((e1 - e0)[:3] - expected).max() < 0.1, (e1 - e0, expected)  # the observer settled (0.6 s)
