@@ -180,7 +180,8 @@ def _insertion_metrics(trace: list[dict[str, Any]], s: dict[str, np.ndarray], st
 
     ``insertion_time_s``: until the tip reaches the bottom (within ``AT_BOTTOM_MM`` of ``bottom_mm``,
     the bore's depth, and ``ON_AXIS_MM`` of its axis; the paper's ~1.25 s, its Stopping motion starts
-    there; NaN when it never does); without a depth, until
+    there; NaN when it never does; stamped at the read that starts the period in which the tip gets
+    there: a row's depth is the state after its command, up to one period early); without a depth, until
     the last stop before the release. The true force (norm of the linear wrench) is split at that
     moment: ``misalignment_force_max_N`` before it (the chamfer, the walls, a jam),
     ``bottom_impact_N`` over the ``IMPACT_S`` after it, ``bottom_press_max_N`` from then to the
