@@ -116,6 +116,53 @@ def test_the_bench_loop_and_memory_runs_report_their_keys() -> None:
     assert m["cycles"] == 2000 and m["rss_end_mb"] > 0 and abs(m["rss_growth_mb"]) < 50
 
 
+def test_the_bench_loop_counts_a_stall_against_its_deadlines(monkeypatch: pytest.MonkeyPatch) -> None:
+    """One 5.5 ms stall in a 1 kHz loop: a late cycle and the periods it took are overruns, and the cycle
+    shows in the max. (A loop timed from its wake-up that dropped missed periods, or one that slept 1 ms
+    after each cycle and drifted, passed the key test above: an audit at issue 15's stop 30.)"""
+    import time as _time
+
+    import forceskills.analysis.bench_loop as bl
+
+    make = bl._dual_arm_cell
+
+    def stalling(ts: float):  # type: ignore[no-untyped-def]
+        cell, ctrl, retarget = make(ts)
+
+        def retarget_once(k: int, every: int) -> None:
+            if k == 200 + 150:  # the 150th timed cycle
+                _time.sleep(0.0055)
+            retarget(k, every)
+
+        return cell, ctrl, retarget_once
+
+    monkeypatch.setattr(bl, "_dual_arm_cell", stalling)
+    r = bl.run_loop(0.3)
+    assert r["late_cycles"] >= 1 and r["missed_periods"] >= 4, r
+    assert r["max_us"] >= 5500.0 and r["overrun_fraction"] >= 5 / 300
+    assert r["cycles"] == 300 and r["missed_periods"] <= 7  # the stall's periods skipped, not queued
+
+
+def test_the_loaded_loop_shares_its_core_with_the_burner() -> None:
+    """With a core for the loop the burner runs on it (the worst case), and the report says where each
+    ran; the burner is stopped (an unpinned burner mostly ran on the other core: an audit)."""
+    import os
+
+    from forceskills.analysis.bench_loop import bench_loop_1khz, rss_mb
+    from forceskills.runtime.realtime import RealtimeOptions
+
+    core = min(os.sched_getaffinity(0))
+    r = bench_loop_1khz(0.2, RealtimeOptions(cpu=core))
+    assert r["loaded"]["burner_cpus"] == [core] and r["loaded"]["burners"] == 1
+    assert r["idle"]["realtime"]["cpu"] == f"core {core}"
+    assert r["loaded"]["process_cpus"] == sorted(os.sched_getaffinity(0))  # restored after the loop
+    # RSS in MB (a kB figure read as MB would be a thousand times this process's peak)
+    import resource
+
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    assert 1.0 < rss_mb() <= peak_mb * 1.01
+
+
 def test_a_program_runs_inside_a_realtime_section() -> None:
     """The executor's loop with the discipline on: the collector is off while it runs (idle collections
     between cycles) and back on after; the program's outcome is the one without it."""

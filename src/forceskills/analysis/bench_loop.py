@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 import time
@@ -93,17 +94,41 @@ def run_loop(seconds: float, options: RealtimeOptions | None = None, period_s: f
             **taken}
 
 
+def _cpus(pid: int = 0) -> list[int] | None:
+    """The cores ``pid`` (0: this process) may run on, where the OS says."""
+    try:
+        return sorted(os.sched_getaffinity(pid))
+    except (AttributeError, OSError):
+        return None
+
+
 def bench_loop_1khz(seconds: float = 20.0, options: RealtimeOptions | None = None) -> dict[str, Any]:
-    """``loop_1khz``: ``idle`` and ``loaded`` (one CPU burner, started and stopped here)."""
-    out: dict[str, Any] = {"seconds": seconds, "idle": run_loop(seconds, options)}
+    """``loop_1khz``: ``idle`` and ``loaded`` (one CPU burner, started and stopped here).
+
+    With a core for the loop (``options.cpu``) the burner runs on that same core: the worst case, the
+    loop's priority against a process that never sleeps. Unpinned, the scheduler mostly put it on the
+    other core of this 2-vCPU host, and under ``taskset -c 0`` it shared the loop's core at the normal
+    priority (40 % overruns): the same command measured different loads (an audit at issue 15's stop
+    30). Each entry says where its loop and the burner could run (``process_cpus``, ``burner_cpus``)."""
+    opts = options or RealtimeOptions()
+    out: dict[str, Any] = {"seconds": seconds, "idle": run_loop(seconds, opts)}
+    out["idle"]["process_cpus"] = _cpus()
     burner = subprocess.Popen([sys.executable, "-c", _BURNER], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
+        if opts.cpu is not None:
+            try:
+                os.sched_setaffinity(burner.pid, {opts.cpu})
+            except (AttributeError, OSError):
+                pass  # reported below: the burner's cores as the OS has them
+        burner_cpus = _cpus(burner.pid)
         time.sleep(0.2)  # the burner spinning before the loop starts
-        out["loaded"] = run_loop(seconds, options)
+        out["loaded"] = run_loop(seconds, opts)
     finally:
         burner.kill()
         burner.wait(timeout=10)
     out["loaded"]["burners"] = 1
+    out["loaded"]["burner_cpus"] = burner_cpus
+    out["loaded"]["process_cpus"] = _cpus()
     return out
 
 

@@ -21,7 +21,9 @@ class CycleTimes:
             raise ValueError("capacity must be >= 1")
         self.capacity = int(capacity)
         self.budget_s = float(budget_s)
-        self._buf = np.zeros(self.capacity)
+        # written now, not on first use: np.zeros' pages are mapped lazily, so the loop took their page
+        # faults as it filled the buffer (and a 100 000-sample buffer grew RSS by 0.7 MB over a run)
+        self._buf = np.full(self.capacity, 0.0)
         self.count = 0
         self.total = 0.0
         self.max = 0.0
