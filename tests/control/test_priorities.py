@@ -253,6 +253,38 @@ def test_an_angular_line_across_pi_keeps_its_direction(phi0: float, dphi: float)
     assert abs(math.degrees(ctrl.x[4] - x0[4] - dth)) < 1.0
 
 
+def test_a_level_that_daqp_calls_infeasible_is_solved_with_its_kept_rows_relaxed() -> None:
+    """Three levels (x, y, z held; φ, θ sent far; ψ compliant) at a random state with a workspace row:
+    the third level's kept rows are met by the second level's u, but nearly dependent with bounds active
+    there, and DAQP called the problem infeasible (exitflag −1): the level got nothing for the cycle. The
+    failure path solves once more with the kept rows relaxed by 1e-6 (``qp.RELAX_KEPT``; found by an
+    audit at issue 15's stop 30: 5 of the solves over 200 such states)."""
+    from forceskills.control.constraints import WorkspaceBox
+
+    robot, task = _yumi_right()
+    n = robot.nq
+    rng = np.random.default_rng(0)
+    lim = Limits(8.0, 80.0, 2000.0)
+    for t in range(32):  # the audit's draws; state 31 is the one
+        q = robot.q_min + rng.uniform(0.05, 0.95, n) * (robot.q_max - robot.q_min)
+        v = 0.5 * rng.uniform(-1, 1, n) * robot.v_max
+        dirs = rng.uniform(-1, 1, 2)
+        probe = ReactiveForceController(robot, [task], ts=TS, stage2="none")
+        probe.evaluate_tasks(q, v)
+        x0 = probe.x.copy()
+        box = float(x0[2] + rng.uniform(0.0005, 0.01)) if t % 2 else None
+    ctrl = ReactiveForceController(robot, [task], ts=TS, stage2="none")
+    assert box is not None
+    ctrl.add_constraint(WorkspaceBox(["tcp.z"], [-1.0], [box], brake=0.5))
+    ctrl.set_command("tcp.phi", AxisCommand(Mode.P, float(x0[3] + dirs[0]), limits=lim))
+    ctrl.set_command("tcp.theta", AxisCommand(Mode.P, float(x0[4] + dirs[1]), limits=lim))
+    ctrl.set_command("tcp.psi", AxisCommand(Mode.V, 0.0, admittance=Admittance(0.1, 15.0)))
+    res = ctrl.step(q, v)
+    assert res.ok and res.levels == 3 and res.scaled
+    assert res.levels_failed == 0
+    assert ctrl.qp.relaxed_retries >= 1 and ctrl.qp.relaxed_rescued == ctrl.qp.relaxed_retries
+
+
 def test_unreachable_rejects_a_zero_direction() -> None:
     with pytest.raises(ConfigError, match="must not all be zero"):
         run_scenario("unreachable", {"dir_x": 0.0})

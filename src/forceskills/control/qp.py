@@ -137,6 +137,12 @@ class _Workspace:
 
 
 _EMPTY = np.zeros(0)
+#: a level's (or stage 2's) kept rows J u = J u⁰ are met by the u⁰ of the level above, so the problem is
+#: feasible; with the rows nearly dependent and bounds active at u⁰ the feasible set can be a sliver, and
+#: DAQP called it infeasible (exitflag −1) in 5 of the solves of 200 random three-level states (an audit at
+#: issue 15's stop 30): the level then got nothing for the cycle. Its failure path solves once more with
+#: those rows relaxed by this, relative: 1e-9 rescued 2 of 5, 1e-8 4 of 5, 1e-6 all 5
+RELAX_KEPT = 1e-6
 
 
 def _NAN_X(n: int) -> np.ndarray:
@@ -149,6 +155,9 @@ class TwoStageQP:
 
     def __init__(self, n: int) -> None:
         self.n = n
+        #: level and stage-2 solves that failed and were tried again relaxed, and how many of those solved
+        self.relaxed_retries = 0
+        self.relaxed_rescued = 0
         daqp_direct.available()  # DAQP's library located and its version read here, not in the first solve
         self._ws1 = _Workspace()
         self._ws2 = _Workspace()
@@ -238,4 +247,26 @@ class TwoStageQP:
         ok = flag in EXIT_OK and all_finite(u)
         if not ok:
             ws.reset()
+            if m:  # the failure path only: once more with the kept rows relaxed (see RELAX_KEPT)
+                u, flag, it2 = self._relaxed(ws, Qu, gu, A, bu, bl, sense, n, m, key)
+                it += it2
+                ok = flag in EXIT_OK and all_finite(u)
+                self.relaxed_retries += 1
+                self.relaxed_rescued += ok
         return u, ws.set_result(ok, flag, it)
+
+    @staticmethod
+    def _relaxed(ws: "_Workspace", Qu: np.ndarray, gu: np.ndarray, A: np.ndarray, bu: np.ndarray,
+                 bl: np.ndarray, sense: np.ndarray, n: int, m: int, key: int) -> tuple[np.ndarray, int, int]:
+        """The problem with its m equality rows as inequalities ±RELAX_KEPT·(1 + |e|) around e, on a model
+        set up for it and dropped after (the next cycle's solve sets up its equalities again)."""
+        bu2, bl2, sense2 = bu.copy(), bl.copy(), sense.copy()
+        e = bu[n:n + m]
+        d = RELAX_KEPT * (1.0 + np.abs(e))
+        bu2[n:n + m] = e + d
+        bl2[n:n + m] = e - d
+        sense2[n:n + m] = 0
+        x, flag, it = ws._setup_and_solve(Qu, gu, A, bu2, bl2, sense2, key)
+        x = np.array(x, copy=True)  # the model's own buffer goes with it
+        ws.reset()
+        return x, flag, it
