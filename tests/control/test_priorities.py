@@ -269,12 +269,12 @@ def test_a_level_that_daqp_calls_infeasible_is_solved_with_its_kept_rows_relaxed
         q = robot.q_min + rng.uniform(0.05, 0.95, n) * (robot.q_max - robot.q_min)
         v = 0.5 * rng.uniform(-1, 1, n) * robot.v_max
         dirs = rng.uniform(-1, 1, 2)
-        probe = ReactiveForceController(robot, [task], ts=TS, stage2="none")
-        probe.evaluate_tasks(q, v)
-        x0 = probe.x.copy()
-        box = float(x0[2] + rng.uniform(0.0005, 0.01)) if t % 2 else None
+        rise = rng.uniform(0.0005, 0.01) if t % 2 else None
     ctrl = ReactiveForceController(robot, [task], ts=TS, stage2="none")
-    assert box is not None
+    ctrl.evaluate_tasks(q, v)
+    x0 = ctrl.x.copy()
+    assert rise is not None
+    box = float(x0[2] + rise)
     ctrl.add_constraint(WorkspaceBox(["tcp.z"], [-1.0], [box], brake=0.5))
     ctrl.set_command("tcp.phi", AxisCommand(Mode.P, float(x0[3] + dirs[0]), limits=lim))
     ctrl.set_command("tcp.theta", AxisCommand(Mode.P, float(x0[4] + dirs[1]), limits=lim))

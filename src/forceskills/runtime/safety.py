@@ -190,9 +190,12 @@ class MeasurementCheck:
             return self._fail(v, ~np.isfinite(v), "q̇")
         if tau is not None and not np.isfinite(tau).all():
             return self._fail(tau, ~np.isfinite(tau), "τ")
-        if tau is not None and (np.abs(tau) > self.tau_hi).any():
-            return self._fail(tau, np.abs(tau) > self.tau_hi, "|τ| implausibly large")
         bad = self._bad
+        if tau is not None:
+            np.abs(tau, out=self._b)
+            np.greater(self._b, self.tau_hi, out=bad)
+            if bad.any():
+                return self._fail(tau, bad, "|τ| implausibly large")
         np.less(q, self.lo, out=bad)
         if bad.any():
             return self._fail(q, bad, "q beyond its lower limit")
